@@ -1,0 +1,4 @@
+//! fmimic-shared: what the cloud, the edge and the tools share — the data model, the wire
+//! protocol, and the geometry kernels of the FMimic method.
+
+pub mod geometry;
