@@ -2,3 +2,6 @@
 //! protocol, and the geometry kernels of the FMimic method.
 
 pub mod geometry;
+pub mod model;
+pub mod protocol;
+pub mod validate;

@@ -1,0 +1,25 @@
+//! The data model: the paper's symbols as types (see DESIGN.md "Data model").
+//!
+//! Every stored record carries `schema_version` and a content hash; poses are
+//! `nalgebra::Isometry3<f64>`, readable in JSON and packed little-endian bytes in CBOR.
+
+mod constraints;
+mod hash;
+mod keypoints;
+mod object;
+pub mod packed;
+mod plan;
+pub mod pose;
+mod report;
+mod segment;
+mod skill;
+
+pub use constraints::{GraspRegion, ProgramLanguage, SemanticConstraint, SkillProgram};
+pub use hash::ContentHash;
+pub use keypoints::{Interaction, KeypointFrame, TimedPose, Waypoint};
+pub use object::{MAX_MESH_VERTICES, ObjectMesh, ObjectProperties};
+pub use packed::PackedF64;
+pub use plan::{Plan, Relation, RelationKind, TaskObject};
+pub use report::{RunOutcome, RunReport, SubtaskReport};
+pub use segment::{Phase, Segment};
+pub use skill::{Skill, SkillContent, SkillStatus, ValidationSummary};

@@ -1,0 +1,6 @@
+//! Every message type of the protocol, grouped by the keys they travel on.
+
+pub mod bank;
+pub mod learn;
+pub mod robot;
+pub mod sim;

@@ -1,0 +1,25 @@
+//! The wire protocol: Zenoh key expressions, the CBOR codec, and the messages.
+//!
+//! Messages are CBOR maps (field names as keys), enums externally tagged in snake_case
+//! (`"observe"`, `{"move_to": {...}}`), poses and numeric arrays as packed little-endian `f64`
+//! byte strings. Every message carries `schema_version`; [`decode`] refuses a wrong version,
+//! NaN/inf values, absurd sizes and unknown fields or enum values, as error values.
+
+mod codec;
+pub mod keys;
+pub mod messages;
+pub mod samples;
+
+pub use codec::{MAX_MESSAGE_BYTES, Message, ProtocolError, decode, encode};
+pub use keys::{DEFAULT_PREFIX, Keys};
+pub use messages::bank::{
+    BankEvent, BankEventKind, RankedSkill, RetrievalRequest, RetrievalResponse,
+};
+pub use messages::learn::{DemoSource, JobState, LearnChunk, LearnProgress, LearnRequest};
+pub use messages::robot::{
+    ErrorCode, GripperState, Observation, ObservedObject, RemoteError, RobotCommand, RobotReply,
+    RobotRequest, RobotResponse, RobotState, Variant,
+};
+pub use messages::sim::{
+    RolloutReply, RolloutRequest, RolloutTrajectory, SimResetReply, SimResetRequest,
+};
