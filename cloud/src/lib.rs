@@ -1,1 +1,3 @@
+//! fmimic-cloud: demo ingest, grounding, skill learning and the knowledge bank.
 
+pub mod ingest;
