@@ -11,3 +11,24 @@ mod point_cloud;
 pub use error::{GeometryError, GeometryResult};
 pub use kdtree::{KdTree3, Neighbour};
 pub use point_cloud::{PointCloud, centroid, check_points};
+
+// Keypoint-transfer, trajectory and camera kernels (Otsu, best buddies, CPD, SQUISH-E,
+// depth projection, SE(3) helpers).
+mod best_buddies;
+mod cpd;
+mod cpd_deformable;
+mod cpd_rigid;
+mod otsu;
+mod se3;
+
+pub use best_buddies::{
+    BestBuddiesConfig, BuddyPair, FeatureDistance, best_buddies, mutual_nearest_neighbours,
+};
+pub use cpd::{CpdConfig, CpdRegistration, matrix_from_points, points_from_matrix};
+pub use cpd_deformable::{CpdDeformableConfig, CpdDeformableResult, cpd_deformable};
+pub use cpd_rigid::{CpdRigidConfig, CpdRigidResult, cpd_rigid};
+pub use otsu::{OtsuConfig, OtsuSplit, otsu};
+pub use se3::{
+    QUATERNION_NORM_TOLERANCE, average_poses, check_pose, check_poses, exp_se3, interpolate,
+    interpolate_screw, log_se3, rotation_angle, slerp, translation_distance,
+};
