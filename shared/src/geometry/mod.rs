@@ -18,8 +18,10 @@ mod best_buddies;
 mod cpd;
 mod cpd_deformable;
 mod cpd_rigid;
+mod depth_projection;
 mod otsu;
 mod se3;
+mod squish_e;
 
 pub use best_buddies::{
     BestBuddiesConfig, BuddyPair, FeatureDistance, best_buddies, mutual_nearest_neighbours,
@@ -27,8 +29,13 @@ pub use best_buddies::{
 pub use cpd::{CpdConfig, CpdRegistration, matrix_from_points, points_from_matrix};
 pub use cpd_deformable::{CpdDeformableConfig, CpdDeformableResult, cpd_deformable};
 pub use cpd_rigid::{CpdRigidConfig, CpdRigidResult, cpd_rigid};
+pub use depth_projection::{
+    BackProjectionOptions, DepthImage, DepthPoints, InstanceMask, PinholeIntrinsics,
+    back_project_depth,
+};
 pub use otsu::{OtsuConfig, OtsuSplit, otsu};
 pub use se3::{
     QUATERNION_NORM_TOLERANCE, average_poses, check_pose, check_poses, exp_se3, interpolate,
     interpolate_screw, log_se3, rotation_angle, slerp, translation_distance,
 };
+pub use squish_e::{SquishEConfig, StampedPose, max_sed_error, pose_sed, squish_e};
