@@ -205,6 +205,73 @@ mod tests {
         assert!(result.displacement_at(&DMatrix::zeros(1, 2)).is_err());
     }
 
+    /// Parses the pycpd fixture: `key value` lines, then `NAME rows cols` blocks of rows.
+    fn parse_fixture(
+        text: &str,
+    ) -> (
+        std::collections::HashMap<String, f64>,
+        std::collections::HashMap<String, DMatrix<f64>>,
+    ) {
+        let mut scalars = std::collections::HashMap::new();
+        let mut matrices = std::collections::HashMap::new();
+        let mut lines = text.lines().filter(|l| !l.starts_with('#'));
+        while let Some(line) = lines.next() {
+            let fields: Vec<&str> = line.split_whitespace().collect();
+            match fields.as_slice() {
+                [name, value] => {
+                    scalars.insert(name.to_string(), value.parse().expect("scalar"));
+                }
+                [name, rows, cols] => {
+                    let (rows, cols): (usize, usize) =
+                        (rows.parse().expect("rows"), cols.parse().expect("cols"));
+                    let values: Vec<f64> = (0..rows)
+                        .flat_map(|_| {
+                            lines
+                                .next()
+                                .expect("row")
+                                .split_whitespace()
+                                .map(|v| v.parse::<f64>().expect("value"))
+                        })
+                        .collect();
+                    matrices.insert(
+                        name.to_string(),
+                        DMatrix::from_row_slice(rows, cols, &values),
+                    );
+                }
+                _ => panic!("bad fixture line {line:?}"),
+            }
+        }
+        (scalars, matrices)
+    }
+
+    #[test]
+    fn agrees_with_pycpd() {
+        // Produced by pycpd 2.0.0 DeformableRegistration (infra/bench/reference_cpd.py --fixture)
+        // on the small case of examples/cpd_reference.rs, 40 points.
+        let (scalars, matrices) = parse_fixture(include_str!("testdata/cpd_deformable_pycpd.txt"));
+        let config = CpdDeformableConfig {
+            em: CpdConfig {
+                w: scalars["w"],
+                tolerance: scalars["tolerance"],
+                max_iterations: scalars["max_iterations"] as usize,
+                initial_sigma2: None,
+            },
+            beta: scalars["beta"],
+            lambda: scalars["lambda"],
+        };
+        let result = cpd_deformable(&matrices["X"], &matrices["Y"], &config).expect("registration");
+        assert_eq!(
+            result.registration.iterations,
+            scalars["iterations"] as usize
+        );
+        let max_delta = (&result.registration.transformed - &matrices["TY"])
+            .abs()
+            .max();
+        // The cloud spans ≈ 3 units; the two implementations differ by rounding only.
+        assert!(max_delta < 1e-9, "max |ΔTY| = {max_delta:e}");
+        assert!((result.registration.sigma2 / scalars["sigma2"] - 1.0).abs() < 1e-6);
+    }
+
     #[test]
     fn identity_registration_stays_put() {
         let (_, y) = source_and_deformed(9, 60);
