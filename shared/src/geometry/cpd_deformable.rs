@@ -59,8 +59,16 @@ impl CpdDeformableResult {
 /// `K[i, j] = exp(−‖aᵢ − bⱼ‖² / 2β²)`.
 fn gaussian_kernel(a: &DMatrix<f64>, b: &DMatrix<f64>, beta: f64) -> DMatrix<f64> {
     let scale = 1.0 / (2.0 * beta * beta);
+    let d = a.ncols();
+    // Row-major copies so one kernel entry reads two contiguous points.
+    let (a_rows, b_rows) = (a.transpose(), b.transpose());
     DMatrix::from_fn(a.nrows(), b.nrows(), |i, j| {
-        (-(a.row(i) - b.row(j)).norm_squared() * scale).exp()
+        let (p, q) = (
+            &a_rows.as_slice()[i * d..(i + 1) * d],
+            &b_rows.as_slice()[j * d..(j + 1) * d],
+        );
+        let dist_sq: f64 = p.iter().zip(q).map(|(u, v)| (u - v) * (u - v)).sum();
+        (-dist_sq * scale).exp()
     })
 }
 
@@ -71,7 +79,8 @@ fn gaussian_kernel(a: &DMatrix<f64>, b: &DMatrix<f64>, beta: f64) -> DMatrix<f64
 /// `(d(P1) G + λσ² I) W = P X − d(P1) Y`, multiplied through by `d(P1)` so that a source point
 /// with no posterior mass (`P1ₘ = 0`) needs no inverse — then `T(Y) = Y + G W` and
 /// `σ² = (tr(Xᵀ d(Pᵀ1) X) − 2 tr((P X)ᵀ T) + tr(Tᵀ d(P1) T)) / (N_P D)`. Iterates while
-/// `|Δσ²| > tolerance` (as pycpd). The system is solved by dense LU, O(M³) per iteration.
+/// `|Δσ²| > tolerance` (as pycpd). The system is solved in a symmetric positive definite form by
+/// dense Cholesky, O(M³/3) per iteration.
 pub fn cpd_deformable(
     x: &DMatrix<f64>,
     y: &DMatrix<f64>,
@@ -106,21 +115,34 @@ pub fn cpd_deformable(
     while result.registration.iterations < em.max_iterations && diff > em.tolerance {
         let e = expectation(x, &result.registration.transformed, sigma2, em.w)?;
 
-        let mut a = g.clone();
-        for (i, mut row) in a.row_iter_mut().enumerate() {
-            row *= e.p1[i];
-        }
+        // With S = d(√P1) and W = S Z the system becomes the SPD one
+        // (S G S + λσ² I) Z = S⁻¹ (P X − d(P1) Y), solved by Cholesky at half the cost of LU.
+        // Row m of S⁻¹ P X is (P X)ₘ / √P1ₘ ≤ √P1ₘ max‖x‖, so it tends to 0 with P1ₘ; a row with
+        // P1ₘ = 0 has Wₘ = 0 exactly, as in the unreduced system.
+        let s = e.p1.map(f64::sqrt);
+        let mut a = DMatrix::from_fn(m, m, |i, j| s[i] * g[(i, j)] * s[j]);
         for i in 0..m {
             a[(i, i)] += config.lambda * sigma2;
         }
-        let mut b = e.px.clone();
-        for (i, mut row) in b.row_iter_mut().enumerate() {
-            row -= y.row(i) * e.p1[i];
+        let mut rhs = e.px.clone();
+        for (i, mut row) in rhs.row_iter_mut().enumerate() {
+            if s[i] > 0.0 {
+                row /= s[i];
+                row -= y.row(i) * s[i];
+            } else {
+                row.fill(0.0);
+            }
         }
-        let w = a.lu().solve(&b).ok_or(GeometryError::Degenerate {
-            what: "cpd deformable",
-            reason: "singular M-step system",
-        })?;
+        let mut w = a
+            .cholesky()
+            .ok_or(GeometryError::Degenerate {
+                what: "cpd deformable",
+                reason: "M-step system not positive definite",
+            })?
+            .solve(&rhs);
+        for (i, mut row) in w.row_iter_mut().enumerate() {
+            row *= s[i];
+        }
         let ty = y + &g * &w;
 
         let x_p_x: f64 = e.pt1.iter().zip(&x_p_x_rows).map(|(p, s)| p * s).sum();
