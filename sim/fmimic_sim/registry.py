@@ -1,0 +1,30 @@
+"""The task registry: every task module, its variants, and a lookup that refuses unknown names."""
+
+from __future__ import annotations
+
+from types import ModuleType
+
+from .errors import UnknownTaskError
+from .tasks import pick_up_cup, press_button, put_fruit_on_plate, reach_target, stack_block
+
+_MODULES: tuple[ModuleType, ...] = (
+    reach_target,
+    pick_up_cup,
+    press_button,
+    stack_block,
+    put_fruit_on_plate,
+)
+
+TASKS: dict[str, ModuleType] = {m.NAME: m for m in _MODULES}
+
+
+def get(name: str) -> ModuleType:
+    try:
+        return TASKS[name]
+    except KeyError:
+        raise UnknownTaskError(name, sorted(TASKS)) from None
+
+
+def listing() -> list[dict]:
+    """Task name, instruction text and variants, in registry order."""
+    return [{"name": m.NAME, "text": m.TEXT, "variants": list(m.VARIANTS)} for m in _MODULES]

@@ -1,0 +1,1 @@
+"""One module per task: NAME, TEXT, VARIANTS, default_config(), build(), success(), demonstrate()."""
