@@ -1,5 +1,12 @@
 """fmimic simulation: MuJoCo task suite, scripted demonstrator and MCAP demo recorder."""
 
+import os
+
+# Headless rendering by default (set before mujoco is imported; a caller may choose egl/glfw).
+os.environ.setdefault("MUJOCO_GL", "osmesa")
+
+# ruff: noqa: E402
+
 from . import registry
 from .control import Segment, hold, run
 from .episode import Episode

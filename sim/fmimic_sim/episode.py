@@ -21,8 +21,8 @@ from .mjcf import Scene, sub
 from .spatial import rot_z
 
 CONTROL_DT = 0.01
-CAMERA_POS = np.array([0.85, 0.0, 0.72])
-CAMERA_TARGET = np.array([0.0, 0.0, 0.05])
+CAMERA_POS = np.array([0.62, 0.0, 0.52])
+CAMERA_TARGET = np.array([0.0, 0.0, 0.0])
 TABLE_HALF = (0.45, 0.6, 0.02)
 
 
