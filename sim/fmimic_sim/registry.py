@@ -5,7 +5,15 @@ from __future__ import annotations
 from types import ModuleType
 
 from .errors import UnknownTaskError
-from .tasks import pick_up_cup, press_button, put_fruit_on_plate, reach_target, stack_block
+from .tasks import (
+    open_drawer,
+    pick_up_cup,
+    press_button,
+    put_fruit_on_plate,
+    reach_target,
+    stack_block,
+    take_lid_off_saucepan,
+)
 
 _MODULES: tuple[ModuleType, ...] = (
     reach_target,
@@ -13,6 +21,8 @@ _MODULES: tuple[ModuleType, ...] = (
     press_button,
     stack_block,
     put_fruit_on_plate,
+    take_lid_off_saucepan,
+    open_drawer,
 )
 
 TASKS: dict[str, ModuleType] = {m.NAME: m for m in _MODULES}
