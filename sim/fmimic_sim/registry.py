@@ -6,7 +6,9 @@ from types import ModuleType
 
 from .errors import UnknownTaskError
 from .tasks import (
+    open_door,
     open_drawer,
+    open_microwave,
     pick_up_cup,
     press_button,
     put_fruit_on_plate,
@@ -23,6 +25,8 @@ _MODULES: tuple[ModuleType, ...] = (
     put_fruit_on_plate,
     take_lid_off_saucepan,
     open_drawer,
+    open_door,
+    open_microwave,
 )
 
 TASKS: dict[str, ModuleType] = {m.NAME: m for m in _MODULES}
