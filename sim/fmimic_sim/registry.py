@@ -9,6 +9,7 @@ from .tasks import (
     open_door,
     open_drawer,
     open_microwave,
+    peg_insertion,
     pick_up_cup,
     press_button,
     put_fruit_on_plate,
@@ -27,6 +28,7 @@ _MODULES: tuple[ModuleType, ...] = (
     open_drawer,
     open_door,
     open_microwave,
+    peg_insertion,
 )
 
 TASKS: dict[str, ModuleType] = {m.NAME: m for m in _MODULES}

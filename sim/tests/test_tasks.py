@@ -67,3 +67,10 @@ def test_every_task_module_has_the_task_interface():
         for f in ("build", "success", "demonstrate"):
             assert callable(getattr(m, f))
         assert m.TEXT
+
+
+def test_peg_is_blocked_by_an_undersized_hole():
+    """The hole really constrains the peg: with negative clearance the same demo fails."""
+    ep = fs.reset("peg_insertion", 0, "seen", {"clearance_m": -0.001, "shape": "star"})
+    assert not fs.demonstrate(ep)
+    assert ep.body_pose("peg")[0][2] > 0.02  # resting on the board's top
