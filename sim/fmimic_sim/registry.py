@@ -6,6 +6,7 @@ from types import ModuleType
 
 from .errors import UnknownTaskError
 from .tasks import (
+    brush_pan,
     open_door,
     open_drawer,
     open_microwave,
@@ -14,6 +15,7 @@ from .tasks import (
     press_button,
     put_fruit_on_plate,
     reach_target,
+    sauce_spread,
     stack_block,
     take_lid_off_saucepan,
 )
@@ -28,6 +30,8 @@ _MODULES: tuple[ModuleType, ...] = (
     open_drawer,
     open_door,
     open_microwave,
+    sauce_spread,
+    brush_pan,
     peg_insertion,
 )
 
