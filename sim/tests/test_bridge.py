@@ -1,0 +1,151 @@
+"""The robot bridge over real Zenoh sessions on loopback: commands work, bad requests get error
+replies, and the bridge keeps serving. Every wait is bounded."""
+
+import math
+import os
+import socket
+import subprocess
+import sys
+import time
+
+import cbor2
+import numpy as np
+import pytest
+import zenoh
+
+from fmimic_sim import protocol as p
+from fmimic_sim.bridge import BridgeConfig, RobotSim, handle_bytes, zenoh_config
+
+TIMEOUT_S = 20.0
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _request(rid: int, command) -> bytes:
+    return cbor2.dumps({"schema_version": 1, "request_id": rid, "command": command})
+
+
+def _reply(data: bytes) -> tuple[str, dict]:
+    msg = p.decode(data)
+    return p.variant(msg["response"])
+
+
+@pytest.fixture(scope="module")
+def bridge():
+    port = _free_port()
+    env = dict(os.environ, PYTHONPATH=os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "fmimic_sim.bridge", "--robot", "r_test", "--listen", f"tcp/127.0.0.1:{port}"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env, text=True,
+    )
+    deadline = time.monotonic() + TIMEOUT_S
+    line = ""
+    while time.monotonic() < deadline and not line.startswith("ready"):
+        line = proc.stdout.readline()
+        if proc.poll() is not None:
+            raise RuntimeError(f"bridge exited: {proc.stderr.read()}")
+    assert line.startswith("ready"), "bridge did not become ready"
+    session = zenoh.open(zenoh_config([], [f"tcp/127.0.0.1:{port}"]))
+    key = p.Keys().robot("r_test", "command")
+
+    def call(payload: bytes) -> tuple[str, dict]:
+        deadline = time.monotonic() + TIMEOUT_S
+        while time.monotonic() < deadline:  # the first query may race the route setup
+            for reply in session.get(key, payload=payload, timeout=TIMEOUT_S):
+                assert reply.ok is not None, "bridge answered with a Zenoh error"
+                return _reply(reply.ok.payload.to_bytes())
+            time.sleep(0.05)
+        raise TimeoutError("no reply from the bridge")
+
+    yield call, proc
+    session.close()
+    proc.terminate()
+    proc.wait(timeout=TIMEOUT_S)
+
+
+def test_command_before_reset_is_refused(bridge):
+    call, _ = bridge
+    name, fields = call(_request(1, "observe"))
+    assert name == "error" and fields["code"] == "not_reset"
+
+
+def test_reset_observe_move_and_grip(bridge):
+    call, _ = bridge
+    name, fields = call(_request(2, {"reset": {"task": "pick_up_cup", "variant": "seen", "seed": 3}}))
+    assert name == "observation", fields
+    names = [o["name"] for o in fields["objects"]]
+    assert "cup" in names
+
+    # Perceived poses scatter around the truth with the configured σ = 5 mm.
+    from fmimic_sim import reset
+    truth = reset("pick_up_cup", 3, "seen").body_pose("cup")[0]
+    seen = []
+    for i in range(40):
+        _, obs = call(_request(10 + i, "observe"))
+        cup = next(o for o in obs["objects"] if o["name"] == "cup")
+        seen.append(p.unpack_pose(cup["world_from_object"])[0])
+    err = np.array(seen) - truth
+    assert np.all(np.abs(err.mean(axis=0)) < 0.004), err.mean(axis=0)
+    assert 0.002 < err.std() < 0.009, err.std()
+
+    goal = np.array([0.05, -0.05, 0.25])
+    q = [1.0, 0.0, 0.0, 0.0]  # Rx(pi): fingers down
+    name, fields = call(_request(60, {"move_to": {"world_from_gripper": p.pack_pose(goal, q),
+                                                  "max_linear_speed_m_s": 0.3, "max_angular_speed_rad_s": 2.0}}))
+    assert name == "motion" and fields["reached"], fields
+    t, _ = p.unpack_pose(fields["observation"]["gripper"]["world_from_gripper"])
+    assert np.linalg.norm(t - goal) < 0.005
+
+    name, fields = call(_request(61, {"set_gripper": {"width_m": 0.02, "max_force_n": 20.0}}))
+    assert name == "motion" and abs(fields["observation"]["gripper"]["width_m"] - 0.02) < 0.003
+
+    # Down onto the table: contact is felt before the distance runs out.
+    name, fields = call(_request(62, {"move_until_contact": {"direction_in_world": [0, 0, -1], "max_distance_m": 0.24,
+                                                             "speed_m_s": 0.1, "force_threshold_n": 3.0}}))
+    assert name == "motion" and fields["reached"] and fields["in_contact"], fields
+    t, _ = p.unpack_pose(fields["observation"]["gripper"]["world_from_gripper"])
+    assert t[2] < 0.05
+
+    name, fields = call(_request(63, "query_success"))
+    assert name == "success" and fields["success"] is False
+
+
+@pytest.mark.parametrize(
+    "payload, code",
+    [
+        (b"\xff\x00garbage", "bad_request"),
+        (cbor2.dumps({"schema_version": 9, "request_id": 1, "command": "observe"}), "bad_request"),
+        (_request(5, {"reset": {"task": "no_such_task", "variant": "seen", "seed": 1}}), "unknown_task"),
+        (_request(5, {"reset": {"task": "pick_up_cup", "variant": "seen", "seed": -4}}), "bad_request"),
+        (_request(5, {"reset": {"task": "pick_up_cup", "variant": "sideways", "seed": 1}}), "bad_request"),
+        (_request(5, {"teleport": {}}), "bad_request"),
+        (_request(5, {"move_to": {"world_from_gripper": p.pack_pose([3.0, 0, 0.2], [1, 0, 0, 0]),
+                                  "max_linear_speed_m_s": 0.2, "max_angular_speed_rad_s": 1.0}}), "out_of_workspace"),
+        (_request(5, {"move_to": {"world_from_gripper": b"\x00" * 10,
+                                  "max_linear_speed_m_s": 0.2, "max_angular_speed_rad_s": 1.0}}), "bad_request"),
+        (_request(5, {"set_gripper": {"width_m": math.nan, "max_force_n": 1.0}}), "bad_request"),
+    ],
+)
+def test_bad_requests_get_error_replies_and_the_bridge_keeps_serving(bridge, payload, code):
+    call, proc = bridge
+    call(_request(99, {"reset": {"task": "reach_target", "variant": "seen", "seed": 1}}))
+    name, fields = call(payload)
+    assert name == "error" and fields["code"] == code, fields
+    assert proc.poll() is None
+    name, _ = call(_request(100, "observe"))
+    assert name == "observation"
+
+
+def test_handle_bytes_never_raises_on_hostile_input():
+    sim = RobotSim(BridgeConfig("r"))
+    rng = np.random.default_rng(0)
+    for n in range(200):
+        junk = rng.integers(0, 256, size=int(rng.integers(0, 64)), dtype=np.uint8).tobytes()
+        name, fields = _reply(handle_bytes(sim, junk))
+        assert name == "error"
+    deep = b"\x81" * 5000 + b"\x00"  # 5000 nested arrays
+    assert _reply(handle_bytes(sim, deep))[0] == "error"
