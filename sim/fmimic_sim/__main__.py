@@ -1,4 +1,4 @@
-"""Command line: `python -m fmimic_sim tasks|record|bench`."""
+"""Command line: `python -m fmimic_sim tasks|record|bench|serve`."""
 
 from __future__ import annotations
 
@@ -42,8 +42,15 @@ def _cmd_bench(args) -> int:
 def main(argv: list[str] | None = None) -> int:
     from .errors import SimError
 
+    argv = sys.argv[1:] if argv is None else argv
+    if argv[:1] == ["serve"]:
+        from .bridge import main as serve_main
+
+        return serve_main(argv[1:])
+
     p = argparse.ArgumentParser(prog="fmimic_sim", description=__doc__)
     sp = p.add_subparsers(dest="cmd", required=True)
+    sp.add_parser("serve", help="serve a simulated robot over Zenoh (see `serve --help`)", add_help=False)
     t = sp.add_parser("tasks", help="list tasks and their variants")
     t.add_argument("--json", action="store_true")
     t.set_defaults(func=_cmd_tasks)
