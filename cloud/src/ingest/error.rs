@@ -20,6 +20,23 @@ pub enum IngestError {
         messages: u64,
         reason: String,
     },
+    /// A channel's schema cannot be used (unparsable descriptor, missing message type…).
+    #[error("{path}: channel {topic}: schema {schema}: {reason}")]
+    Schema {
+        path: PathBuf,
+        topic: String,
+        schema: String,
+        reason: String,
+    },
+    /// One message does not decode, or lacks a field its type needs.
+    #[error("{path}: channel {topic}, message {index} (t = {log_time_ns} ns): {reason}")]
+    Message {
+        path: PathBuf,
+        topic: String,
+        index: u64,
+        log_time_ns: u64,
+        reason: String,
+    },
     #[error("{path}: more than {limit} messages; refusing to read on")]
     TooManyMessages { path: PathBuf, limit: u64 },
 }

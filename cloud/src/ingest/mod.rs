@@ -2,6 +2,7 @@
 //! metadata. Decoding of the image, calibration and pose channels builds on this.
 
 mod error;
+pub mod foxglove;
 mod mcap_stream;
 
 pub use error::IngestError;
