@@ -2,6 +2,8 @@
 //! decodes each sample, unpacks and repacks its poses and arrays through numpy, re-encodes it,
 //! and the Rust side must decode exactly the message it sent.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 use fmimic_shared::protocol::samples::{self, AnyMessage};
 
 #[test]

@@ -2,6 +2,8 @@
 //! its channels carry the schemas and encodings of docs/FORMATS.md: every protobuf message
 //! decodes as its Foxglove type with the descriptor the file carries, every JSON message parses.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
