@@ -15,27 +15,51 @@ pub enum GeometryError {
 
     /// Fewer points (or correspondences, or samples) than the kernel needs.
     #[error("{what}: {found} found, {required} required")]
-    TooFewPoints { what: &'static str, found: usize, required: usize },
+    TooFewPoints {
+        what: &'static str,
+        found: usize,
+        required: usize,
+    },
 
     /// Two inputs that must have the same length do not.
     #[error("{what}: lengths differ ({left} vs {right})")]
-    LengthMismatch { what: &'static str, left: usize, right: usize },
+    LengthMismatch {
+        what: &'static str,
+        left: usize,
+        right: usize,
+    },
 
     /// The input is geometrically degenerate (collinear, coincident, zero spread…).
     #[error("{what}: degenerate input ({reason})")]
-    Degenerate { what: &'static str, reason: &'static str },
+    Degenerate {
+        what: &'static str,
+        reason: &'static str,
+    },
 
     /// A parameter is out of its valid range.
     #[error("invalid parameter {name} = {value}: {expected}")]
-    InvalidParameter { name: &'static str, value: f64, expected: &'static str },
+    InvalidParameter {
+        name: &'static str,
+        value: f64,
+        expected: &'static str,
+    },
 
     /// An image has a zero or inconsistent size.
     #[error("{what}: invalid image size {width}x{height} with {len} values")]
-    InvalidImage { what: &'static str, width: usize, height: usize, len: usize },
+    InvalidImage {
+        what: &'static str,
+        width: usize,
+        height: usize,
+        len: usize,
+    },
 
     /// A robust estimator found no model with enough support.
     #[error("{what}: no model reached {required} inliers (best {best})")]
-    NoConsensus { what: &'static str, best: usize, required: usize },
+    NoConsensus {
+        what: &'static str,
+        best: usize,
+        required: usize,
+    },
 }
 
 /// Result alias of the geometry area.

@@ -32,9 +32,15 @@ impl KdTree3 {
     pub fn new(points: &[Point3<f64>]) -> GeometryResult<Self> {
         check_points(points, "k-d tree")?;
         let entries: Vec<[f64; 3]> = points.iter().map(|p| [p.x, p.y, p.z]).collect();
-        let tree = ImmutableKdTree::new_from_slice(&entries)
-            .map_err(|_| GeometryError::Degenerate { what: "k-d tree", reason: "construction failed" })?;
-        Ok(Self { tree, len: points.len() })
+        let tree =
+            ImmutableKdTree::new_from_slice(&entries).map_err(|_| GeometryError::Degenerate {
+                what: "k-d tree",
+                reason: "construction failed",
+            })?;
+        Ok(Self {
+            tree,
+            len: points.len(),
+        })
     }
 
     pub fn len(&self) -> usize {
@@ -48,20 +54,32 @@ impl KdTree3 {
     /// The nearest indexed point to `query`.
     pub fn nearest(&self, query: &Point3<f64>) -> Neighbour {
         let q = [query.x, query.y, query.z];
-        let hit = self.tree.query(&q).nearest_one::<SquaredEuclidean<f64>>().execute();
-        Neighbour { index: hit.item as usize, distance_sq: hit.distance }
+        let hit = self
+            .tree
+            .query(&q)
+            .nearest_one::<SquaredEuclidean<f64>>()
+            .execute();
+        Neighbour {
+            index: hit.item as usize,
+            distance_sq: hit.distance,
+        }
     }
 
     /// The `k` nearest indexed points, closest first (fewer when the set is smaller).
     pub fn knn(&self, query: &Point3<f64>, k: usize) -> Vec<Neighbour> {
-        let Some(k) = NonZeroUsize::new(k.min(self.len)) else { return Vec::new() };
+        let Some(k) = NonZeroUsize::new(k.min(self.len)) else {
+            return Vec::new();
+        };
         let q = [query.x, query.y, query.z];
         self.tree
             .query(&q)
             .nearest_n::<SquaredEuclidean<f64>>(k)
             .execute()
             .into_iter()
-            .map(|r| Neighbour { index: r.item as usize, distance_sq: r.distance })
+            .map(|r| Neighbour {
+                index: r.item as usize,
+                distance_sq: r.distance,
+            })
             .collect()
     }
 
@@ -73,7 +91,10 @@ impl KdTree3 {
             .within::<SquaredEuclidean<f64>>(radius * radius)
             .execute()
             .into_iter()
-            .map(|r| Neighbour { index: r.item as usize, distance_sq: r.distance })
+            .map(|r| Neighbour {
+                index: r.item as usize,
+                distance_sq: r.distance,
+            })
             .collect()
     }
 
@@ -119,7 +140,9 @@ mod tests {
         let knn = tree.knn(&q, 8);
         assert_eq!(knn.len(), 8);
         assert!(knn.iter().all(|n| (n.distance_sq - 0.75).abs() < 1e-12));
-        let mut brute: Vec<usize> = (0..pts.len()).filter(|&i| (pts[i] - q).norm() <= 1.5).collect();
+        let mut brute: Vec<usize> = (0..pts.len())
+            .filter(|&i| (pts[i] - q).norm() <= 1.5)
+            .collect();
         let mut within: Vec<usize> = tree.within(&q, 1.5).iter().map(|n| n.index).collect();
         brute.sort_unstable();
         within.sort_unstable();
@@ -129,8 +152,14 @@ mod tests {
 
     #[test]
     fn refuses_empty_and_nan() {
-        assert!(matches!(KdTree3::new(&[]), Err(GeometryError::EmptyInput { .. })));
+        assert!(matches!(
+            KdTree3::new(&[]),
+            Err(GeometryError::EmptyInput { .. })
+        ));
         let bad = [Point3::new(0.0, f64::NAN, 0.0)];
-        assert!(matches!(KdTree3::new(&bad), Err(GeometryError::NonFinite { index: 0, .. })));
+        assert!(matches!(
+            KdTree3::new(&bad),
+            Err(GeometryError::NonFinite { index: 0, .. })
+        ));
     }
 }

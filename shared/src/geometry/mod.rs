@@ -11,3 +11,30 @@ mod point_cloud;
 pub use error::{GeometryError, GeometryResult};
 pub use kdtree::{KdTree3, Neighbour};
 pub use point_cloud::{PointCloud, centroid, check_points};
+
+// Registration and segmentation kernels.
+mod icp;
+mod icp_point_to_plane;
+mod icp_point_to_point;
+mod kabsch;
+mod mesh_sampling;
+mod normals;
+mod parallel;
+mod ransac;
+mod voxel_downsample;
+
+pub use icp::{
+    IcpConvergence, IcpParams, IcpResult, RegistrationTarget, RobustKernel, evaluate_registration,
+};
+pub use icp_point_to_plane::icp_point_to_plane;
+pub use icp_point_to_point::icp_point_to_point;
+pub use kabsch::{SimilarityFit, fit_rigid, fit_similarity};
+pub use mesh_sampling::{TriangleMesh, add_gaussian_noise, random_isometry};
+pub use normals::{
+    NeighbourSearch, NormalEstimate, NormalOrientation, NormalParams, estimate_normals,
+};
+pub use ransac::{
+    Plane, PlaneFit, PlaneProblem, RansacOutcome, RansacParams, RansacProblem, RigidFit,
+    RigidProblem, fit_plane_ransac, fit_rigid_ransac, ransac,
+};
+pub use voxel_downsample::voxel_downsample;

@@ -15,10 +15,16 @@ pub struct PointCloud {
 
 impl PointCloud {
     pub fn new(points: Vec<Point3<f64>>) -> Self {
-        Self { points, normals: None }
+        Self {
+            points,
+            normals: None,
+        }
     }
 
-    pub fn with_normals(points: Vec<Point3<f64>>, normals: Vec<Vector3<f64>>) -> GeometryResult<Self> {
+    pub fn with_normals(
+        points: Vec<Point3<f64>>,
+        normals: Vec<Vector3<f64>>,
+    ) -> GeometryResult<Self> {
         if points.len() != normals.len() {
             return Err(GeometryError::LengthMismatch {
                 what: "point cloud normals",
@@ -26,7 +32,10 @@ impl PointCloud {
                 right: normals.len(),
             });
         }
-        Ok(Self { points, normals: Some(normals) })
+        Ok(Self {
+            points,
+            normals: Some(normals),
+        })
     }
 
     pub fn len(&self) -> usize {
@@ -42,9 +51,16 @@ impl PointCloud {
         check_points(&self.points, what)?;
         if let Some(normals) = &self.normals {
             if normals.len() != self.points.len() {
-                return Err(GeometryError::LengthMismatch { what, left: self.points.len(), right: normals.len() });
+                return Err(GeometryError::LengthMismatch {
+                    what,
+                    left: self.points.len(),
+                    right: normals.len(),
+                });
             }
-            if let Some(index) = normals.iter().position(|n| !n.iter().all(|v| v.is_finite())) {
+            if let Some(index) = normals
+                .iter()
+                .position(|n| !n.iter().all(|v| v.is_finite()))
+            {
                 return Err(GeometryError::NonFinite { what, index });
             }
         }
@@ -55,7 +71,10 @@ impl PointCloud {
     pub fn transformed(&self, b_from_a: &Isometry3<f64>) -> Self {
         Self {
             points: self.points.iter().map(|p| b_from_a * p).collect(),
-            normals: self.normals.as_ref().map(|ns| ns.iter().map(|n| b_from_a.rotation * n).collect()),
+            normals: self
+                .normals
+                .as_ref()
+                .map(|ns| ns.iter().map(|n| b_from_a.rotation * n).collect()),
         }
     }
 
@@ -79,7 +98,10 @@ impl PointCloud {
     pub fn select(&self, indices: &[usize]) -> Self {
         Self {
             points: indices.iter().map(|&i| self.points[i]).collect(),
-            normals: self.normals.as_ref().map(|ns| indices.iter().map(|&i| ns[i]).collect()),
+            normals: self
+                .normals
+                .as_ref()
+                .map(|ns| indices.iter().map(|&i| ns[i]).collect()),
         }
     }
 }
@@ -89,7 +111,10 @@ pub fn check_points(points: &[Point3<f64>], what: &'static str) -> GeometryResul
     if points.is_empty() {
         return Err(GeometryError::EmptyInput { what });
     }
-    match points.iter().position(|p| !p.coords.iter().all(|v| v.is_finite())) {
+    match points
+        .iter()
+        .position(|p| !p.coords.iter().all(|v| v.is_finite()))
+    {
         Some(index) => Err(GeometryError::NonFinite { what, index }),
         None => Ok(()),
     }
@@ -100,6 +125,8 @@ pub fn centroid(points: &[Point3<f64>]) -> Option<Point3<f64>> {
     if points.is_empty() {
         return None;
     }
-    let sum = points.iter().fold(Vector3::zeros(), |acc, p| acc + p.coords);
+    let sum = points
+        .iter()
+        .fold(Vector3::zeros(), |acc, p| acc + p.coords);
     Some(Point3::from(sum / points.len() as f64))
 }
