@@ -13,6 +13,9 @@ pub use kdtree::{KdTree3, Neighbour};
 pub use point_cloud::{PointCloud, centroid, check_points};
 
 // Registration and segmentation kernels.
+mod euclidean_clustering;
+mod fpfh;
+mod global_registration;
 mod icp;
 mod icp_point_to_plane;
 mod icp_point_to_point;
@@ -21,8 +24,15 @@ mod mesh_sampling;
 mod normals;
 mod parallel;
 mod ransac;
+mod table_plane;
 mod voxel_downsample;
 
+pub use euclidean_clustering::{ClusteringParams, euclidean_clusters};
+pub use fpfh::{FPFH_DIM, FpfhFeature, FpfhParams, compute_fpfh};
+pub use global_registration::{
+    FeatureMatcher, GlobalRegistrationParams, GlobalRegistrationResult, RegisterParams,
+    RegisterResult, global_registration, match_features, prepare_features, register,
+};
 pub use icp::{
     IcpConvergence, IcpParams, IcpResult, RegistrationTarget, RobustKernel, evaluate_registration,
 };
@@ -37,4 +47,5 @@ pub use ransac::{
     Plane, PlaneFit, PlaneProblem, RansacOutcome, RansacParams, RansacProblem, RigidFit,
     RigidProblem, fit_plane_ransac, fit_rigid_ransac, ransac,
 };
+pub use table_plane::{TablePlane, TablePlaneParams, segment_table_plane};
 pub use voxel_downsample::voxel_downsample;
