@@ -49,6 +49,11 @@ impl TriangleMesh {
 
     /// A capped cylinder along z, centred on the origin, with `segments` sides (at least 3).
     pub fn cylinder(radius: f64, height: f64, segments: usize) -> Self {
+        Self::cylinder_with_caps(radius, height, segments, true)
+    }
+
+    /// A cylinder along z with a bottom cap, and a top cap when `top` (open like a cup otherwise).
+    pub fn cylinder_with_caps(radius: f64, height: f64, segments: usize, top_cap: bool) -> Self {
         let segments = segments.max(3);
         let mut vertices = Vec::with_capacity(2 * segments + 2);
         for s in 0..segments {
@@ -64,7 +69,10 @@ impl TriangleMesh {
         for s in 0..segments {
             let n = (s + 1) % segments;
             let (b0, t0, b1, t1) = (2 * s, 2 * s + 1, 2 * n, 2 * n + 1);
-            triangles.extend([[b0, b1, t1], [b0, t1, t0], [bottom, b1, b0], [top, t0, t1]]);
+            triangles.extend([[b0, b1, t1], [b0, t1, t0], [bottom, b1, b0]]);
+            if top_cap {
+                triangles.push([top, t0, t1]);
+            }
         }
         let mut mesh = Self {
             vertices,
@@ -74,9 +82,9 @@ impl TriangleMesh {
         mesh
     }
 
-    /// A mug: a closed cylindrical body with a box handle on +x (mirror-symmetric only).
+    /// A mug: an open-topped cylindrical body with a box handle on +x (mirror-symmetric only).
     pub fn mug() -> Self {
-        let body = Self::cylinder(0.04, 0.10, 48);
+        let body = Self::cylinder_with_caps(0.04, 0.10, 48, false);
         let handle = Self::cuboid(Vector3::new(0.015, 0.008, 0.03))
             .transformed(&Isometry3::translation(0.05, 0.0, 0.01));
         Self::merged(&[body, handle])
