@@ -129,12 +129,8 @@ fn kernels(c: &mut Criterion) {
     });
 
     let mut rng = ChaCha8Rng::seed_from_u64(3);
-    let moved = PointCloud::new(
-        queries
-            .iter()
-            .map(|p| random_isometry(0.3, &mut rng) * p)
-            .collect(),
-    );
+    let source_from_target = random_isometry(0.3, &mut rng);
+    let moved = PointCloud::new(queries.iter().map(|p| source_from_target * p).collect());
     let (source_down, source_features) = prepare_features(&moved, &register).expect("valid");
     let (target_down, target_features) =
         prepare_features(&PointCloud::new(target.clone()), &register).expect("valid");

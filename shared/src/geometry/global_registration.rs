@@ -231,7 +231,10 @@ impl RegisterParams {
             icp: IcpParams {
                 max_correspondence_distance: v,
                 kernel: RobustKernel::L2,
-                convergence: IcpConvergence::by_step(1e-6 * v, 1e-6, 60),
+                convergence: IcpConvergence {
+                    max_iterations: 60,
+                    ..IcpConvergence::default()
+                },
             },
         }
     }
@@ -351,7 +354,7 @@ mod tests {
     }
 
     /// 100 seeded trials, uniformly random rotations and translations up to 30 cm: global + ICP
-    /// must land within 5 mm / 2° in at least 95 (about 15 s in the dev profile on 2 cores).
+    /// must land within 5 mm / 2° in at least 95 (about 6 s in the dev profile on 2 cores).
     #[test]
     fn recovers_random_poses_of_asymmetric_shapes() {
         let meshes = [TriangleMesh::l_bracket(), TriangleMesh::mug()];
