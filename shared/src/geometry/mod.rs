@@ -39,3 +39,41 @@ pub use se3::{
     interpolate_screw, log_se3, rotation_angle, slerp, translation_distance,
 };
 pub use squish_e::{SquishEConfig, StampedPose, max_sed_error, pose_sed, squish_e};
+
+// Registration and segmentation kernels.
+mod euclidean_clustering;
+mod fpfh;
+mod global_registration;
+mod icp;
+mod icp_point_to_plane;
+mod icp_point_to_point;
+mod kabsch;
+mod mesh_sampling;
+mod normals;
+mod parallel;
+mod ransac;
+mod table_plane;
+mod voxel_downsample;
+
+pub use euclidean_clustering::{ClusteringParams, euclidean_clusters};
+pub use fpfh::{FPFH_DIM, FpfhFeature, FpfhParams, compute_fpfh};
+pub use global_registration::{
+    FeatureMatcher, GlobalRegistrationParams, GlobalRegistrationResult, RegisterParams,
+    RegisterResult, global_registration, match_features, prepare_features, register,
+};
+pub use icp::{
+    IcpConvergence, IcpParams, IcpResult, RegistrationTarget, RobustKernel, evaluate_registration,
+};
+pub use icp_point_to_plane::icp_point_to_plane;
+pub use icp_point_to_point::icp_point_to_point;
+pub use kabsch::{SimilarityFit, fit_rigid, fit_similarity};
+pub use mesh_sampling::{TriangleMesh, add_gaussian_noise, random_isometry};
+pub use normals::{
+    NeighbourSearch, NormalEstimate, NormalOrientation, NormalParams, estimate_normals,
+};
+pub use ransac::{
+    Plane, PlaneFit, PlaneProblem, RansacOutcome, RansacParams, RansacProblem, RigidFit,
+    RigidProblem, fit_plane_ransac, fit_rigid_ransac, ransac,
+};
+pub use table_plane::{TablePlane, TablePlaneParams, segment_table_plane};
+pub use voxel_downsample::voxel_downsample;
