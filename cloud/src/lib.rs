@@ -1,3 +1,4 @@
 //! fmimic-cloud: demo ingest, grounding, skill learning and the knowledge bank.
 
+pub mod grounding;
 pub mod ingest;

@@ -1,0 +1,252 @@
+//! Object pose tracks ξ_O (paper: interaction estimation; our stand-in for FoundationPose):
+//! global registration of the object's first observed points against its model (FPFH + RANSAC,
+//! then point-to-plane ICP), then frame-to-frame point-to-plane ICP from the previous pose.
+//!
+//! The observed points (source) are registered to the model (target): every observed point has
+//! a model point behind it, while most of the model is unseen in one view.
+
+use fmimic_shared::geometry::{
+    FpfhParams, GeometryError, GlobalRegistrationParams, IcpConvergence, IcpParams, KdTree3, NeighbourSearch,
+    NormalOrientation, NormalParams, PointCloud, compute_fpfh, RegisterParams, RegistrationTarget, RobustKernel,
+    global_registration, icp_point_to_plane, prepare_features, voxel_downsample,
+};
+use nalgebra::{Isometry3, Point3};
+
+use super::object_model::ObjectModel;
+
+/// Parameters of the tracker; the voxel size follows the object's size unless set.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrackerParams {
+    /// Fewer observed points than this: the object counts as unseen in the frame.
+    pub min_points: usize,
+    /// Voxel size of global registration as a fraction of the model diameter …
+    pub voxel_fraction: f64,
+    /// … clamped to this range, metres.
+    pub voxel_min_m: f64,
+    pub voxel_max_m: f64,
+    /// Global registration hypotheses (RANSAC seeds), each refined by ICP; the best is kept.
+    pub hypotheses: u64,
+    /// Frame-to-frame ICP correspondence distance, metres.
+    pub tracking_distance_m: f64,
+    /// Observed points used per ICP step at most (uniformly strided).
+    pub max_icp_points: usize,
+}
+
+impl Default for TrackerParams {
+    fn default() -> Self {
+        Self {
+            min_points: 30,
+            voxel_fraction: 1.0 / 20.0,
+            voxel_min_m: 0.003,
+            voxel_max_m: 0.015,
+            hypotheses: 6,
+            tracking_distance_m: 0.01,
+            max_icp_points: 3000,
+        }
+    }
+}
+
+/// One pose estimate and how well the observation supports it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PoseEstimate {
+    pub camera_from_object: Isometry3<f64>,
+    /// Fraction of observed points within the correspondence distance of the model.
+    pub fitness: f64,
+    pub inlier_rmse_m: f64,
+    pub observed_points: usize,
+}
+
+/// Tracks one object through a demo.
+#[derive(Debug)]
+pub struct ObjectTracker {
+    model: ObjectModel,
+    target: RegistrationTarget,
+    params: TrackerParams,
+    voxel_m: f64,
+    last: Option<PoseEstimate>,
+}
+
+fn strided(points: &[Point3<f64>], max: usize) -> Vec<Point3<f64>> {
+    let step = points.len().div_ceil(max.max(1)).max(1);
+    points.iter().step_by(step).copied().collect()
+}
+
+impl ObjectTracker {
+    pub fn new(model: ObjectModel, params: TrackerParams) -> Result<Self, GeometryError> {
+        let target = RegistrationTarget::new(model.points_in_object.clone())?;
+        let voxel_m = (model.diameter_m * params.voxel_fraction).clamp(params.voxel_min_m, params.voxel_max_m);
+        Ok(Self { model, target, params, voxel_m, last: None })
+    }
+
+    pub fn model(&self) -> &ObjectModel {
+        &self.model
+    }
+
+    /// The latest estimate.
+    pub fn last(&self) -> Option<&PoseEstimate> {
+        self.last.as_ref()
+    }
+
+    fn register_params(&self, orientation: NormalOrientation) -> RegisterParams {
+        let v = self.voxel_m;
+        RegisterParams {
+            voxel_size: v,
+            normals: NormalParams { search: NeighbourSearch::Hybrid { radius: 2.5 * v, max_nn: 30 }, orientation },
+            fpfh: FpfhParams { radius: 5.0 * v, max_neighbours: 100 },
+            global: GlobalRegistrationParams::new(1.5 * v),
+            icp: IcpParams::new(v),
+        }
+    }
+
+    fn refine(&self, observed: &[Point3<f64>], object_from_camera: &Isometry3<f64>, distance: f64) -> Result<PoseEstimate, GeometryError> {
+        let params = IcpParams {
+            max_correspondence_distance: distance,
+            kernel: RobustKernel::Huber { k: distance / 2.0 },
+            convergence: IcpConvergence { max_iterations: 40, ..IcpConvergence::default() },
+        };
+        let source = strided(observed, self.params.max_icp_points);
+        let r = icp_point_to_plane(&source, &self.target, object_from_camera, &params)?;
+        Ok(PoseEstimate {
+            camera_from_object: r.target_from_source.inverse(),
+            fitness: r.fitness,
+            inlier_rmse_m: r.inlier_rmse,
+            observed_points: observed.len(),
+        })
+    }
+
+    /// First detection: global registration, then ICP. The camera looks down +z from the origin
+    /// of the camera frame, so observed normals are turned toward it.
+    pub fn initialize(&mut self, points_in_camera: &[Point3<f64>]) -> Result<PoseEstimate, GeometryError> {
+        if points_in_camera.len() < self.params.min_points {
+            return Err(GeometryError::TooFewPoints {
+                what: "object pose initialisation",
+                found: points_in_camera.len(),
+                required: self.params.min_points,
+            });
+        }
+        let observed = PointCloud::new(points_in_camera.to_vec());
+        let (source_down, source_features) =
+            prepare_features(&observed, &self.register_params(NormalOrientation::TowardViewpoint(Point3::origin())))?;
+        // The model keeps its exact face normals (PCA signs would be wrong on concave parts).
+        let target_down = voxel_downsample(&self.model.points_in_object, self.voxel_m)?;
+        let target_tree = KdTree3::new(&target_down.points)?;
+        let target_features = compute_fpfh(&target_down, &target_tree, &self.register_params(NormalOrientation::Unoriented).fpfh)?;
+        // A partial view matches its model less cleanly than two full clouds do: several RANSAC
+        // hypotheses, each refined, and the one the observation supports best wins.
+        let mut best: Option<PoseEstimate> = None;
+        for seed in 0..self.params.hypotheses.max(1) {
+            let mut global_params = self.register_params(NormalOrientation::Unoriented).global;
+            global_params.seed = seed;
+            let global = global_registration(&source_down, &source_features, &target_down, &target_features, &global_params)?;
+            let coarse = self.refine(points_in_camera, &global.target_from_source, 1.5 * self.voxel_m)?;
+            let fine = self.refine(points_in_camera, &coarse.camera_from_object.inverse(), 0.5 * self.voxel_m)?;
+            let score = |e: &PoseEstimate| e.fitness - e.inlier_rmse_m / self.voxel_m;
+            if best.as_ref().is_none_or(|b| score(&fine) > score(b)) {
+                best = Some(fine);
+            }
+        }
+        let estimate = best.ok_or(GeometryError::NoConsensus { what: "object pose initialisation", best: 0, required: 1 })?;
+        self.last = Some(estimate);
+        Ok(estimate)
+    }
+
+    /// The next frame: ICP from the previous pose; re-initialises when tracking was lost.
+    /// Too few points (occlusion) keeps the previous pose and returns `None`.
+    pub fn track(&mut self, points_in_camera: &[Point3<f64>]) -> Result<Option<PoseEstimate>, GeometryError> {
+        if points_in_camera.len() < self.params.min_points {
+            return Ok(None);
+        }
+        let Some(last) = self.last else { return self.initialize(points_in_camera).map(Some) };
+        let estimate = self.refine(points_in_camera, &last.camera_from_object.inverse(), self.params.tracking_distance_m)?;
+        let estimate = if estimate.fitness < 0.5 { self.initialize(points_in_camera)? } else { estimate };
+        self.last = Some(estimate);
+        Ok(Some(estimate))
+    }
+}
+
+/// Pose errors against a reference pose of the same model.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PoseError {
+    /// Distance between the object origins, metres.
+    pub translation_m: f64,
+    /// Rotation angle between the two orientations, radians (meaningless for symmetric objects).
+    pub rotation_rad: f64,
+    /// ADD-S (Hinterstoisser et al. 2012): mean distance from each model point under the estimate
+    /// to the closest model point under the reference — fair to symmetric objects. Metres.
+    pub add_s_m: f64,
+}
+
+pub fn pose_error(model: &ObjectModel, estimate: &Isometry3<f64>, reference: &Isometry3<f64>) -> Result<PoseError, GeometryError> {
+    let points = strided(&model.points_in_object.points, 2000);
+    let reference_points: Vec<Point3<f64>> = points.iter().map(|p| reference * p).collect();
+    let tree = KdTree3::new(&reference_points)?;
+    let add_s = points.iter().map(|p| tree.nearest(&(estimate * p)).distance_sq.sqrt()).sum::<f64>() / points.len() as f64;
+    Ok(PoseError {
+        translation_m: (estimate.translation.vector - reference.translation.vector).norm(),
+        rotation_rad: estimate.rotation.angle_to(&reference.rotation),
+        add_s_m: add_s,
+    })
+}
+
+/// Voxel-downsamples a cloud for display or speed (re-exported convenience).
+pub fn downsample(points: &[Point3<f64>], voxel_m: f64) -> Result<Vec<Point3<f64>>, GeometryError> {
+    Ok(voxel_downsample(&PointCloud::new(points.to_vec()), voxel_m)?.points)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::ingest::{ObjectDescription, ObjectPiece, PieceShape};
+    use nalgebra::{Translation3, UnitQuaternion, Vector3};
+
+    /// An L-shaped object (no symmetry) seen from a camera: points of the faces toward it.
+    fn l_object() -> ObjectModel {
+        let piece = |hx, hy, hz, x, z| ObjectPiece {
+            shape: PieceShape::Box { half_extents: Vector3::new(hx, hy, hz) },
+            object_from_piece: Isometry3::translation(x, 0.0, z),
+            collides: true,
+        };
+        ObjectModel::from_description(&ObjectDescription {
+            name: "l".into(),
+            mask_id: 1,
+            joint: "free".into(),
+            parent: String::new(),
+            pieces: vec![piece(0.06, 0.03, 0.01, 0.0, 0.01), piece(0.01, 0.03, 0.04, -0.05, 0.05)],
+        })
+        .unwrap()
+    }
+
+    /// Model points visible from the camera origin (normal toward the camera), in the camera frame.
+    fn view(model: &ObjectModel, camera_from_object: &Isometry3<f64>) -> Vec<Point3<f64>> {
+        let cloud = model.points_in_object.transformed(camera_from_object);
+        let normals = cloud.normals.clone().unwrap();
+        cloud.points.iter().zip(normals).filter(|(p, n)| n.dot(&p.coords) < -1e-3).map(|(p, _)| *p).collect()
+    }
+
+    #[test]
+    fn initialises_from_one_view_and_tracks_a_motion() {
+        let model = l_object();
+        let mut tracker = ObjectTracker::new(model.clone(), TrackerParams::default()).unwrap();
+        let mut truth = Isometry3::from_parts(
+            Translation3::new(0.05, -0.03, 0.6),
+            UnitQuaternion::from_euler_angles(2.2, 0.4, -0.9),
+        );
+        let first = tracker.initialize(&view(&model, &truth)).unwrap();
+        let e = pose_error(&model, &first.camera_from_object, &truth).unwrap();
+        assert!(e.translation_m < 0.003 && e.rotation_rad < 0.03, "{e:?}");
+        let step = Isometry3::new(Vector3::new(0.004, 0.002, -0.003), Vector3::new(0.02, -0.01, 0.03));
+        for _ in 0..10 {
+            truth = step * truth;
+            let est = tracker.track(&view(&model, &truth)).unwrap().unwrap();
+            let e = pose_error(&model, &est.camera_from_object, &truth).unwrap();
+            assert!(e.translation_m < 0.002 && e.rotation_rad < 0.02, "{e:?}");
+        }
+    }
+
+    #[test]
+    fn too_few_points_is_reported() {
+        let mut tracker = ObjectTracker::new(l_object(), TrackerParams::default()).unwrap();
+        assert!(matches!(tracker.initialize(&[Point3::origin(); 3]), Err(GeometryError::TooFewPoints { .. })));
+        assert_eq!(tracker.track(&[Point3::origin(); 3]).unwrap(), None);
+    }
+}

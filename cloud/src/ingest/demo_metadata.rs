@@ -1,0 +1,255 @@
+//! The `fmimic` metadata record of a demo (docs/FORMATS.md): task, objects with their shape
+//! pieces, mask labels. Found through the summary section's metadata index (a seek, not a read
+//! of the whole file); a file without a summary is scanned.
+
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::{Read, Seek, SeekFrom};
+use std::path::Path;
+
+use mcap::records::Record;
+use mcap::sans_io::{SummaryReadEvent, SummaryReader, SummaryReaderOptions};
+use nalgebra::{Isometry3, Point3, Quaternion, Translation3, UnitQuaternion, Vector3};
+use serde::Deserialize;
+
+use super::error::IngestError;
+use super::mcap_stream::{MAX_RECORD_BYTES, McapEvent, McapStream};
+
+/// Largest metadata record read, bytes.
+const MAX_METADATA_BYTES: u64 = 64 * 1024 * 1024;
+
+/// The shape of one piece of an object, in the piece frame (MuJoCo's size conventions).
+#[derive(Debug, Clone, PartialEq)]
+pub enum PieceShape {
+    Box { half_extents: Vector3<f64> },
+    Sphere { radius: f64 },
+    /// Axis along z.
+    Cylinder { radius: f64, half_height: f64 },
+    /// Axis along z; `half_length` of the segment between the two sphere centres.
+    Capsule { radius: f64, half_length: f64 },
+    /// A convex mesh.
+    Mesh { vertices: Vec<Point3<f64>>, faces: Vec<[usize; 3]> },
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct ObjectPiece {
+    pub shape: PieceShape,
+    pub object_from_piece: Isometry3<f64>,
+    /// False for visual-only pieces (markers).
+    pub collides: bool,
+}
+
+/// One object of the scene as the recording describes it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ObjectDescription {
+    pub name: String,
+    pub mask_id: u16,
+    /// `fixed`, `free`, `slide` or `hinge`.
+    pub joint: String,
+    pub parent: String,
+    pub pieces: Vec<ObjectPiece>,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct DemoMetadata {
+    pub format_version: u32,
+    pub task: Option<String>,
+    pub task_text: Option<String>,
+    pub variant: Option<String>,
+    pub fps: Option<f64>,
+    pub frames: Option<u64>,
+    pub objects: Vec<ObjectDescription>,
+    pub mask_labels: BTreeMap<u16, String>,
+}
+
+#[derive(Deserialize)]
+struct RawObject {
+    name: String,
+    mask_id: u16,
+    #[serde(default)]
+    joint: String,
+    #[serde(default)]
+    parent: String,
+    pieces: Vec<RawPiece>,
+}
+
+#[derive(Deserialize)]
+struct RawPiece {
+    #[serde(rename = "type")]
+    kind: String,
+    #[serde(default)]
+    size: Vec<f64>,
+    #[serde(default)]
+    pos: Option<[f64; 3]>,
+    #[serde(default)]
+    quat: Option<[f64; 4]>,
+    #[serde(default = "yes")]
+    collides: bool,
+    #[serde(default)]
+    vertices: Vec<[f64; 3]>,
+    #[serde(default)]
+    faces: Vec<[usize; 3]>,
+}
+
+fn yes() -> bool {
+    true
+}
+
+fn piece(raw: RawPiece) -> Result<ObjectPiece, String> {
+    let size = |n: usize| -> Result<&[f64], String> {
+        if raw.size.len() < n || raw.size[..n].iter().any(|v| !v.is_finite() || *v <= 0.0) {
+            return Err(format!("{} piece needs {n} positive sizes, got {:?}", raw.kind, raw.size));
+        }
+        Ok(&raw.size[..n])
+    };
+    let shape = match raw.kind.as_str() {
+        "box" => {
+            let s = size(3)?;
+            PieceShape::Box { half_extents: Vector3::new(s[0], s[1], s[2]) }
+        }
+        "sphere" => PieceShape::Sphere { radius: size(1)?[0] },
+        "cylinder" => {
+            let s = size(2)?;
+            PieceShape::Cylinder { radius: s[0], half_height: s[1] }
+        }
+        "capsule" => {
+            let s = size(2)?;
+            PieceShape::Capsule { radius: s[0], half_length: s[1] }
+        }
+        "mesh" => {
+            let n = raw.vertices.len();
+            if n < 4 || raw.vertices.iter().flatten().any(|v| !v.is_finite()) {
+                return Err(format!("mesh piece needs ≥ 4 finite vertices, got {n}"));
+            }
+            if let Some(f) = raw.faces.iter().find(|f| f.iter().any(|&i| i >= n)) {
+                return Err(format!("mesh face {f:?} indexes past {n} vertices"));
+            }
+            if raw.faces.is_empty() {
+                return Err("mesh piece has no faces".into());
+            }
+            PieceShape::Mesh {
+                vertices: raw.vertices.iter().map(|v| Point3::new(v[0], v[1], v[2])).collect(),
+                faces: raw.faces,
+            }
+        }
+        other => return Err(format!("unknown piece type {other:?}")),
+    };
+    let pos = raw.pos.unwrap_or([0.0; 3]);
+    let [w, x, y, z] = raw.quat.unwrap_or([1.0, 0.0, 0.0, 0.0]);
+    let q = Quaternion::new(w, x, y, z);
+    if !(pos.iter().all(|v| v.is_finite()) && q.norm().is_finite() && q.norm() > 1e-9) {
+        return Err("non-finite piece pose".into());
+    }
+    Ok(ObjectPiece {
+        shape,
+        object_from_piece: Isometry3::from_parts(
+            Translation3::new(pos[0], pos[1], pos[2]),
+            UnitQuaternion::from_quaternion(q),
+        ),
+        collides: raw.collides,
+    })
+}
+
+impl DemoMetadata {
+    /// Parses the entries of the `fmimic` metadata record.
+    pub fn from_entries(entries: &BTreeMap<String, String>) -> Result<Self, String> {
+        let format_version: u32 = entries
+            .get("format_version")
+            .ok_or("no format_version")?
+            .parse()
+            .map_err(|e| format!("format_version: {e}"))?;
+        if format_version != 1 {
+            return Err(format!("format_version {format_version}, this build reads 1"));
+        }
+        let number = |k: &str| entries.get(k).map(|v| v.parse::<f64>().map_err(|e| format!("{k}: {e}"))).transpose();
+        let objects: Vec<RawObject> = match entries.get("objects") {
+            Some(json) => serde_json::from_str(json).map_err(|e| format!("objects: {e}"))?,
+            None => Vec::new(),
+        };
+        let objects = objects
+            .into_iter()
+            .map(|o| {
+                let pieces = o
+                    .pieces
+                    .into_iter()
+                    .map(piece)
+                    .collect::<Result<Vec<_>, _>>()
+                    .map_err(|e| format!("object {}: {e}", o.name))?;
+                Ok(ObjectDescription { name: o.name, mask_id: o.mask_id, joint: o.joint, parent: o.parent, pieces })
+            })
+            .collect::<Result<Vec<_>, String>>()?;
+        let mask_labels = match entries.get("mask_labels") {
+            Some(json) => parse_mask_labels(json)?,
+            None => BTreeMap::new(),
+        };
+        Ok(Self {
+            format_version,
+            task: entries.get("task").cloned(),
+            task_text: entries.get("task_text").cloned(),
+            variant: entries.get("variant").cloned(),
+            fps: number("fps")?,
+            frames: number("frames")?.map(|f| f as u64),
+            objects,
+            mask_labels,
+        })
+    }
+}
+
+/// `{"labels": {"1": "table", …}}` (or the bare map) → id → name.
+pub fn parse_mask_labels(json: &str) -> Result<BTreeMap<u16, String>, String> {
+    let value: serde_json::Value = serde_json::from_str(json).map_err(|e| format!("mask labels: {e}"))?;
+    let map = value.get("labels").unwrap_or(&value).as_object().ok_or("mask labels: not a map")?;
+    map.iter()
+        .map(|(k, v)| {
+            let id = k.parse::<u16>().map_err(|_| format!("mask labels: id {k:?} is not a u16"))?;
+            let name = v.as_str().ok_or_else(|| format!("mask labels: name of {id} is not a string"))?;
+            Ok((id, name.to_owned()))
+        })
+        .collect()
+}
+
+/// The entries of the metadata record called `name`, if the file has one.
+pub fn read_metadata(path: &Path, name: &str) -> Result<Option<BTreeMap<String, String>>, IngestError> {
+    let io = |source| IngestError::Io { path: path.to_owned(), source };
+    let corrupt = |reason: String| IngestError::Mcap { path: path.to_owned(), messages: 0, reason };
+    let mut file = File::open(path).map_err(io)?;
+    let size = file.metadata().map_err(io)?.len();
+    let options =
+        SummaryReaderOptions::default().with_file_size(size).with_record_length_limit(MAX_RECORD_BYTES);
+    let mut reader = SummaryReader::new_with_options(options);
+    while let Some(event) = reader.next_event() {
+        match event.map_err(|e| corrupt(format!("summary: {e}")))? {
+            SummaryReadEvent::ReadRequest(n) => {
+                let read = file.read(reader.insert(n)).map_err(io)?;
+                reader.notify_read(read);
+            }
+            SummaryReadEvent::SeekRequest(to) => {
+                let pos = file.seek(to).map_err(io)?;
+                reader.notify_seeked(pos);
+            }
+        }
+    }
+    let Some(summary) = reader.finish() else {
+        // No summary section: scan the file for the record.
+        for event in McapStream::open(path)? {
+            if let McapEvent::Metadata { name: n, entries } = event?
+                && n == name
+            {
+                return Ok(Some(entries));
+            }
+        }
+        return Ok(None);
+    };
+    let Some(index) = summary.metadata_indexes.iter().find(|m| m.name == name) else { return Ok(None) };
+    if index.length < 9 || index.length > MAX_METADATA_BYTES || index.offset.saturating_add(index.length) > size {
+        return Err(corrupt(format!("metadata index of {name:?} points outside the file")));
+    }
+    file.seek(SeekFrom::Start(index.offset)).map_err(io)?;
+    let mut buf = vec![0u8; index.length as usize];
+    file.read_exact(&mut buf).map_err(io)?;
+    match mcap::parse_record(buf[0], &buf[9..]) {
+        Ok(Record::Metadata(m)) if m.name == name => Ok(Some(m.metadata)),
+        Ok(_) => Err(corrupt(format!("metadata index of {name:?} points at another record"))),
+        Err(e) => Err(corrupt(format!("metadata {name:?}: {e}"))),
+    }
+}
