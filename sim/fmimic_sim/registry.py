@@ -17,6 +17,7 @@ from .tasks import (
     reach_target,
     sauce_spread,
     stack_block,
+    sweep_table,
     take_lid_off_saucepan,
 )
 
@@ -32,6 +33,7 @@ _MODULES: tuple[ModuleType, ...] = (
     open_microwave,
     sauce_spread,
     brush_pan,
+    sweep_table,
     peg_insertion,
 )
 
