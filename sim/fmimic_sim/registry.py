@@ -12,6 +12,7 @@ from .tasks import (
     open_microwave,
     peg_insertion,
     pick_up_cup,
+    pour_cup_to_cup,
     press_button,
     put_fruit_on_plate,
     reach_target,
@@ -34,6 +35,7 @@ _MODULES: tuple[ModuleType, ...] = (
     sauce_spread,
     brush_pan,
     sweep_table,
+    pour_cup_to_cup,
     peg_insertion,
 )
 

@@ -15,7 +15,7 @@ import numpy as np
 
 from ..control import Segment
 from ..mjcf import sub
-from ..spatial import rot_z
+from ..spatial import inverse, pose_matrix, rot_z
 from . import _parts, _tool
 from ._moves import Human
 
@@ -112,21 +112,15 @@ def success(model, data) -> bool:
 
 # --- demonstrator ---------------------------------------------------------------------------------
 
-def _pose(p, R):
-    T = np.eye(4)
-    T[:3, :3], T[:3, 3] = R, p
-    return T
-
-
 def _tool_from_tcp(ep) -> np.ndarray:
     """The TCP in the brush's frame, measured (closes the loop on how the brush sits in the grasp)."""
     p, R = ep.body_pose("brush")
     t, Rt = ep.tcp()
-    return np.linalg.inv(_pose(p, R)) @ _pose(t, Rt)
+    return inverse(pose_matrix(p, R)) @ pose_matrix(t, Rt)
 
 
 def _tcp_for(tool_tcp, tip, yaw):
-    T = _pose(tip, rot_z(yaw)) @ tool_tcp
+    T = pose_matrix(tip, rot_z(yaw)) @ tool_tcp
     return T[:3, 3], T[:3, :3]
 
 
@@ -139,7 +133,7 @@ def _sweep_yaw(ep, u) -> float:
     return float(min(cands, key=lambda x: abs(x - now)))
 
 
-def _stroke(h, ep, rng, c, u, v, t, s0, s1, yaw):
+def _stroke(h, ep, c, u, v, t, s0, s1, yaw):
     """Put the pad down behind the crumbs at lateral offset t, push along u to s1, lift."""
     tool_tcp = _tool_from_tcp(ep)
     start = np.append(c + s0 * u + t * v, -PRESS)
@@ -188,7 +182,7 @@ def demonstrate(ep, rng):
         order = order[::-1]
     for lane in order:
         s0 = s.min() - 0.012 - head[1] - 0.015 + h.jitter(0.004)
-        yield from _stroke(h, ep, rng, c, u, v, float(lane + h.jitter(0.004)), s0, end_s, yaw)
+        yield from _stroke(h, ep, c, u, v, float(lane + h.jitter(0.004)), s0, end_s, yaw)
     # Look again: sweep each crumb still short of the area (at most three more strokes).
     for _ in range(3):
         s, t = crumbs_local()
@@ -199,5 +193,5 @@ def demonstrate(ep, rng):
         lane = t[k] + h.jitter(0.004)
         near = left[np.abs(t[left] - lane) < head[0] - 0.01]
         s0 = s[near].min() - 0.012 - head[1] - 0.015
-        yield from _stroke(h, ep, rng, c, u, v, float(lane), s0, end_s, yaw)
+        yield from _stroke(h, ep, c, u, v, float(lane), s0, end_s, yaw)
     yield h.fine(0.4, label="hold")
