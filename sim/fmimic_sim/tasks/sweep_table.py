@@ -25,11 +25,11 @@ VARIANTS = ("seen", "unseen")
 THRESHOLD = 0.8
 BRISTLE_H = 0.005
 ZONE_M = 0.03  # dustpan area margin beyond the patch, each side
-PRESS = 0.002  # the pad is driven this far below the table top (its compliance absorbs it)
 
 
 def default_config() -> dict:
-    return {"timestep": 0.004}
+    # press_m: the pad's target depth below the table top while sweeping (its compliance absorbs it).
+    return {"timestep": 0.004, "press_m": 0.002}
 
 
 def _dims(variant):
@@ -136,8 +136,9 @@ def _sweep_yaw(ep, u) -> float:
 def _stroke(h, ep, c, u, v, t, s0, s1, yaw):
     """Put the pad down behind the crumbs at lateral offset t, push along u to s1, lift."""
     tool_tcp = _tool_from_tcp(ep)
-    start = np.append(c + s0 * u + t * v, -PRESS)
-    end = np.append(c + s1 * u + (t + h.jitter(0.006)) * v, -PRESS)
+    press = float(ep.config["press_m"])
+    start = np.append(c + s0 * u + t * v, -press)
+    end = np.append(c + s1 * u + (t + h.jitter(0.006)) * v, -press)
     p, R = _tcp_for(tool_tcp, start + [0, 0, 0.04], yaw)
     yield h.transit(0.9, p, R, label="carry")
     p, R = _tcp_for(tool_tcp, start + [0, 0, 0.006], yaw)
