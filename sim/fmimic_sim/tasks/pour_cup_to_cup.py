@@ -1,12 +1,16 @@
 """Pour cup to cup: pick up the cup holding the beads and pour them into the other cup.
 
 seen: a source cup (inner r 2.5 cm, h 8 cm) holding 10 beads (spheres r 6 mm) and a target
-cup (inner r 4.5 cm, h 6.5 cm). unseen: a taller, narrower source (r 2.3 cm, h 10 cm) with 14
+cup (inner r 4.5 cm, h 6.5 cm). unseen: a taller, narrower source (r 2.3 cm, h 10 cm) with 12
 beads and a wider, lower target (r 5.5 cm, h 5.5 cm), further apart. Cups are a bottom disc
 and a ring of wall boxes (`_parts.cup`); both stand free on the table. Beads are smooth (condim 1:
 frictionless against each other, the cups' friction against the cups), which keeps them cheap.
 Success: at least 70% of the beads lie inside the target cup (within its inner radius,
 between its bottom and its rim) and the target cup is upright.
+Demonstrator: a side grasp (approach tilted 14–22° down, closing axis horizontal), lift, carry
+the lip just inside the target's near wall with the cup's bottom above its rim, then tilt about
+the approach's horizontal direction through the lip (the pads lock that rotation): quickly to
+70–80°, slowly on to 105–125° so the beads trickle out, drain, tilt back.
 """
 
 import numpy as np

@@ -2,12 +2,16 @@
 
 Layout in a sweep frame (origin c, sweep direction u at a random yaw, lateral v): the crumbs
 lie in a patch s ∈ [-depth, 0], t ∈ [-w/2, w/2]; the dustpan area (a flat, visual-only mark)
-spans s ∈ [GAP, GAP + ZONE_D], t ∈ [-w/2 - ZONE_M, w/2 + ZONE_M].
+spans s ∈ [gap, gap + d], t ∈ [-w/2 - ZONE_M, w/2 + ZONE_M].
 seen: 5 small cubes (half sizes 7–9 mm) in a 10 cm wide patch, a brush with a 7 cm head.
 unseen: 7 flat chips (half sizes 4–11 mm) in a 13 cm patch, a 9 cm brush, a deeper
 dustpan area further away.
 The brush is a grip-post tool (see `_tool`) whose 12 mm head ends in a 5 mm compliant bristle
 pad with its own low friction (the pad rests on the table while sweeping).
+Demonstrator: grasp the post, then strokes along u in overlapping lanes (pad put down behind the
+crumbs, driven `press_m` below the table top, pushed into the area, lifted), then up to three
+more strokes at crumbs still short of the area. Every stroke is planned from the brush's pose
+in the grasp as measured just before it, so a tilt or slip in the fingers is corrected.
 Success: at least 80% of the crumbs have their centre inside the dustpan area, on the table.
 """
 
