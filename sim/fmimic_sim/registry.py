@@ -12,11 +12,13 @@ from .tasks import (
     open_microwave,
     peg_insertion,
     pick_up_cup,
+    pour_cup_to_cup,
     press_button,
     put_fruit_on_plate,
     reach_target,
     sauce_spread,
     stack_block,
+    sweep_table,
     take_lid_off_saucepan,
 )
 
@@ -32,6 +34,8 @@ _MODULES: tuple[ModuleType, ...] = (
     open_microwave,
     sauce_spread,
     brush_pan,
+    sweep_table,
+    pour_cup_to_cup,
     peg_insertion,
 )
 
