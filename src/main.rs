@@ -25,6 +25,23 @@ struct Cli {
 
 #[derive(Subcommand, Debug)]
 enum Command {
+    /// The main job: record sim demos, ingest them, track every object, score against ground truth.
+    Demo {
+        /// Tasks to record (comma-separated).
+        #[arg(long, value_delimiter = ',', default_values_t = fmimic::demo::DEFAULT_TASKS.iter().map(|s| s.to_string()))]
+        tasks: Vec<String>,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        #[arg(long, default_value_t = 320)]
+        width: u32,
+        #[arg(long, default_value_t = 240)]
+        height: u32,
+        #[arg(long, default_value_t = 10.0)]
+        fps: f64,
+        /// Print JSON instead of tables.
+        #[arg(long)]
+        json: bool,
+    },
     /// Where fmimic keeps its state and finds its Python environment.
     Info,
     /// Simulation: task suite, demo recording (runs the `fmimic_sim` Python package).
@@ -81,6 +98,24 @@ fn main() -> ExitCode {
 fn run(cli: Cli) -> Result<ExitCode> {
     let data_dir = env::data_dir(cli.data.as_deref());
     match cli.command {
+        Command::Demo {
+            tasks,
+            seed,
+            width,
+            height,
+            fps,
+            json,
+        } => {
+            let options = fmimic::demo::DemoOptions {
+                tasks,
+                seed,
+                width,
+                height,
+                fps,
+            };
+            fmimic::demo::run(&data_dir, &options, json)?;
+            Ok(ExitCode::SUCCESS)
+        }
         Command::Info => {
             println!("data directory:   {}", data_dir.display());
             println!("cache directory:  {}", env::cache_dir().display());

@@ -35,32 +35,58 @@ fn sphere(radius: f64, levels: usize) -> TriangleMesh {
         Point3::new(0.0, 0.0, 1.0),
         Point3::new(0.0, 0.0, -1.0),
     ];
-    let mut triangles: Vec<[usize; 3]> =
-        vec![[0, 2, 4], [2, 1, 4], [1, 3, 4], [3, 0, 4], [2, 0, 5], [1, 2, 5], [3, 1, 5], [0, 3, 5]];
+    let mut triangles: Vec<[usize; 3]> = vec![
+        [0, 2, 4],
+        [2, 1, 4],
+        [1, 3, 4],
+        [3, 0, 4],
+        [2, 0, 5],
+        [1, 2, 5],
+        [3, 1, 5],
+        [0, 3, 5],
+    ];
     for _ in 0..levels {
         let mut next = Vec::with_capacity(triangles.len() * 4);
         let mut midpoint = std::collections::HashMap::new();
         let mut mid = |a: usize, b: usize, vertices: &mut Vec<Point3<f64>>| {
             *midpoint.entry((a.min(b), a.max(b))).or_insert_with(|| {
-                vertices.push(Point3::from((vertices[a].coords + vertices[b].coords).normalize()));
+                vertices.push(Point3::from(
+                    (vertices[a].coords + vertices[b].coords).normalize(),
+                ));
                 vertices.len() - 1
             })
         };
         for [a, b, c] in triangles {
-            let (ab, bc, ca) = (mid(a, b, &mut vertices), mid(b, c, &mut vertices), mid(c, a, &mut vertices));
+            let (ab, bc, ca) = (
+                mid(a, b, &mut vertices),
+                mid(b, c, &mut vertices),
+                mid(c, a, &mut vertices),
+            );
             next.extend([[a, ab, ca], [ab, b, bc], [ca, bc, c], [ab, bc, ca]]);
         }
         triangles = next;
     }
-    TriangleMesh { vertices: vertices.iter().map(|v| Point3::from(v.coords * radius)).collect(), triangles }
+    TriangleMesh {
+        vertices: vertices
+            .iter()
+            .map(|v| Point3::from(v.coords * radius))
+            .collect(),
+        triangles,
+    }
 }
 
 fn piece_mesh(shape: &PieceShape) -> TriangleMesh {
     match shape {
         PieceShape::Box { half_extents } => TriangleMesh::cuboid(*half_extents),
         PieceShape::Sphere { radius } => sphere(*radius, 3),
-        PieceShape::Cylinder { radius, half_height } => TriangleMesh::cylinder(*radius, 2.0 * half_height, 48),
-        PieceShape::Capsule { radius, half_length } => {
+        PieceShape::Cylinder {
+            radius,
+            half_height,
+        } => TriangleMesh::cylinder(*radius, 2.0 * half_height, 48),
+        PieceShape::Capsule {
+            radius,
+            half_length,
+        } => {
             let body = TriangleMesh::cylinder_with_caps(*radius, 2.0 * half_length, 48, false);
             let cap = sphere(*radius, 3);
             TriangleMesh::merged(&[
@@ -69,7 +95,10 @@ fn piece_mesh(shape: &PieceShape) -> TriangleMesh {
                 cap.transformed(&Isometry3::translation(0.0, 0.0, -half_length)),
             ])
         }
-        PieceShape::Mesh { vertices, faces } => TriangleMesh { vertices: vertices.clone(), triangles: faces.clone() },
+        PieceShape::Mesh { vertices, faces } => TriangleMesh {
+            vertices: vertices.clone(),
+            triangles: faces.clone(),
+        },
     }
 }
 
@@ -78,22 +107,39 @@ impl ObjectModel {
     /// a fixed seed so the same description always gives the same model.
     pub fn from_description(object: &ObjectDescription) -> Result<Self, GeometryError> {
         let colliding: Vec<_> = object.pieces.iter().filter(|p| p.collides).collect();
-        let pieces = if colliding.is_empty() { object.pieces.iter().collect() } else { colliding };
-        let parts: Vec<TriangleMesh> =
-            pieces.iter().map(|p| piece_mesh(&p.shape).transformed(&p.object_from_piece)).collect();
+        let pieces = if colliding.is_empty() {
+            object.pieces.iter().collect()
+        } else {
+            colliding
+        };
+        let parts: Vec<TriangleMesh> = pieces
+            .iter()
+            .map(|p| piece_mesh(&p.shape).transformed(&p.object_from_piece))
+            .collect();
         let mesh = TriangleMesh::merged(&parts);
         mesh.check()?;
         let area = mesh.area();
-        let count = ((area / (SAMPLE_SPACING_M * SAMPLE_SPACING_M)) as usize).clamp(MIN_SAMPLES, MAX_SAMPLES);
+        let count = ((area / (SAMPLE_SPACING_M * SAMPLE_SPACING_M)) as usize)
+            .clamp(MIN_SAMPLES, MAX_SAMPLES);
         let mut rng = ChaCha8Rng::seed_from_u64(0x0b1ec7);
         let points_in_object = mesh.sample_surface(count, &mut rng)?;
-        let (lo, hi) = points_in_object.bounds().ok_or(GeometryError::EmptyInput { what: "object model" })?;
-        Ok(Self { name: object.name.clone(), mesh, points_in_object, diameter_m: (hi - lo).norm() })
+        let (lo, hi) = points_in_object.bounds().ok_or(GeometryError::EmptyInput {
+            what: "object model",
+        })?;
+        Ok(Self {
+            name: object.name.clone(),
+            mesh,
+            points_in_object,
+            diameter_m: (hi - lo).norm(),
+        })
     }
 
     /// Edge lengths of the model's axis-aligned bounding box in the object frame.
     pub fn bbox_size_m(&self) -> Vector3<f64> {
-        self.points_in_object.bounds().map(|(lo, hi)| hi - lo).unwrap_or_else(Vector3::zeros)
+        self.points_in_object
+            .bounds()
+            .map(|(lo, hi)| hi - lo)
+            .unwrap_or_else(Vector3::zeros)
     }
 }
 
@@ -108,24 +154,38 @@ mod tests {
             mask_id: 1,
             joint: "free".into(),
             parent: String::new(),
-            pieces: vec![ObjectPiece { shape, object_from_piece: Isometry3::translation(0.0, 0.0, 0.05), collides: true }],
+            pieces: vec![ObjectPiece {
+                shape,
+                object_from_piece: Isometry3::translation(0.0, 0.0, 0.05),
+                collides: true,
+            }],
         }
     }
 
     #[test]
     fn box_model_has_the_box_bounds_and_area() {
-        let m = ObjectModel::from_description(&object(PieceShape::Box { half_extents: Vector3::new(0.02, 0.03, 0.05) }))
-            .unwrap();
-        approx::assert_relative_eq!(m.mesh.area(), 2.0 * (0.04 * 0.06 + 0.04 * 0.1 + 0.06 * 0.1), epsilon = 1e-12);
+        let m = ObjectModel::from_description(&object(PieceShape::Box {
+            half_extents: Vector3::new(0.02, 0.03, 0.05),
+        }))
+        .unwrap();
+        approx::assert_relative_eq!(
+            m.mesh.area(),
+            2.0 * (0.04 * 0.06 + 0.04 * 0.1 + 0.06 * 0.1),
+            epsilon = 1e-12
+        );
         let size = m.bbox_size_m();
-        assert!((size - Vector3::new(0.04, 0.06, 0.1)).norm() < 2e-3, "{size}");
+        assert!(
+            (size - Vector3::new(0.04, 0.06, 0.1)).norm() < 2e-3,
+            "{size}"
+        );
         let c = m.points_in_object.centroid().unwrap();
         assert!((c - Point3::new(0.0, 0.0, 0.05)).norm() < 2e-3);
     }
 
     #[test]
     fn sphere_points_lie_on_the_sphere() {
-        let m = ObjectModel::from_description(&object(PieceShape::Sphere { radius: 0.04 })).unwrap();
+        let m =
+            ObjectModel::from_description(&object(PieceShape::Sphere { radius: 0.04 })).unwrap();
         let centre = Point3::new(0.0, 0.0, 0.05);
         for p in &m.points_in_object.points {
             let r = (p - centre).norm();
@@ -138,7 +198,10 @@ mod tests {
 
     #[test]
     fn bad_mesh_piece_is_an_error() {
-        let bad = PieceShape::Mesh { vertices: vec![Point3::new(f64::NAN, 0.0, 0.0); 4], faces: vec![[0, 1, 2]] };
+        let bad = PieceShape::Mesh {
+            vertices: vec![Point3::new(f64::NAN, 0.0, 0.0); 4],
+            faces: vec![[0, 1, 2]],
+        };
         assert!(ObjectModel::from_description(&object(bad)).is_err());
     }
 }

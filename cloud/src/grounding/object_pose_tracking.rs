@@ -6,9 +6,10 @@
 //! a model point behind it, while most of the model is unseen in one view.
 
 use fmimic_shared::geometry::{
-    FpfhParams, GeometryError, GlobalRegistrationParams, IcpConvergence, IcpParams, KdTree3, NeighbourSearch,
-    NormalOrientation, NormalParams, PointCloud, compute_fpfh, RegisterParams, RegistrationTarget, RobustKernel,
-    global_registration, icp_point_to_plane, prepare_features, voxel_downsample,
+    FpfhParams, GeometryError, GlobalRegistrationParams, IcpConvergence, IcpParams, KdTree3,
+    NeighbourSearch, NormalOrientation, NormalParams, PointCloud, RegisterParams,
+    RegistrationTarget, RobustKernel, compute_fpfh, global_registration, icp_point_to_plane,
+    prepare_features, voxel_downsample,
 };
 use nalgebra::{Isometry3, Point3};
 
@@ -64,6 +65,8 @@ pub struct ObjectTracker {
     params: TrackerParams,
     voxel_m: f64,
     last: Option<PoseEstimate>,
+    /// The estimate before `last`, for the constant-velocity prediction.
+    previous: Option<PoseEstimate>,
 }
 
 fn strided(points: &[Point3<f64>], max: usize) -> Vec<Point3<f64>> {
@@ -74,8 +77,16 @@ fn strided(points: &[Point3<f64>], max: usize) -> Vec<Point3<f64>> {
 impl ObjectTracker {
     pub fn new(model: ObjectModel, params: TrackerParams) -> Result<Self, GeometryError> {
         let target = RegistrationTarget::new(model.points_in_object.clone())?;
-        let voxel_m = (model.diameter_m * params.voxel_fraction).clamp(params.voxel_min_m, params.voxel_max_m);
-        Ok(Self { model, target, params, voxel_m, last: None })
+        let voxel_m = (model.diameter_m * params.voxel_fraction)
+            .clamp(params.voxel_min_m, params.voxel_max_m);
+        Ok(Self {
+            model,
+            target,
+            params,
+            voxel_m,
+            last: None,
+            previous: None,
+        })
     }
 
     pub fn model(&self) -> &ObjectModel {
@@ -91,18 +102,35 @@ impl ObjectTracker {
         let v = self.voxel_m;
         RegisterParams {
             voxel_size: v,
-            normals: NormalParams { search: NeighbourSearch::Hybrid { radius: 2.5 * v, max_nn: 30 }, orientation },
-            fpfh: FpfhParams { radius: 5.0 * v, max_neighbours: 100 },
+            normals: NormalParams {
+                search: NeighbourSearch::Hybrid {
+                    radius: 2.5 * v,
+                    max_nn: 30,
+                },
+                orientation,
+            },
+            fpfh: FpfhParams {
+                radius: 5.0 * v,
+                max_neighbours: 100,
+            },
             global: GlobalRegistrationParams::new(1.5 * v),
             icp: IcpParams::new(v),
         }
     }
 
-    fn refine(&self, observed: &[Point3<f64>], object_from_camera: &Isometry3<f64>, distance: f64) -> Result<PoseEstimate, GeometryError> {
+    fn refine(
+        &self,
+        observed: &[Point3<f64>],
+        object_from_camera: &Isometry3<f64>,
+        distance: f64,
+    ) -> Result<PoseEstimate, GeometryError> {
         let params = IcpParams {
             max_correspondence_distance: distance,
             kernel: RobustKernel::Huber { k: distance / 2.0 },
-            convergence: IcpConvergence { max_iterations: 40, ..IcpConvergence::default() },
+            convergence: IcpConvergence {
+                max_iterations: 40,
+                ..IcpConvergence::default()
+            },
         };
         let source = strided(observed, self.params.max_icp_points);
         let r = icp_point_to_plane(&source, &self.target, object_from_camera, &params)?;
@@ -114,9 +142,25 @@ impl ObjectTracker {
         })
     }
 
+    fn refine_coarse_to_fine(
+        &self,
+        observed: &[Point3<f64>],
+        object_from_camera: &Isometry3<f64>,
+    ) -> Result<PoseEstimate, GeometryError> {
+        let coarse = self.refine(observed, object_from_camera, 1.5 * self.voxel_m)?;
+        self.refine(
+            observed,
+            &coarse.camera_from_object.inverse(),
+            0.5 * self.voxel_m,
+        )
+    }
+
     /// First detection: global registration, then ICP. The camera looks down +z from the origin
     /// of the camera frame, so observed normals are turned toward it.
-    pub fn initialize(&mut self, points_in_camera: &[Point3<f64>]) -> Result<PoseEstimate, GeometryError> {
+    pub fn initialize(
+        &mut self,
+        points_in_camera: &[Point3<f64>],
+    ) -> Result<PoseEstimate, GeometryError> {
         if points_in_camera.len() < self.params.min_points {
             return Err(GeometryError::TooFewPoints {
                 what: "object pose initialisation",
@@ -125,42 +169,193 @@ impl ObjectTracker {
             });
         }
         let observed = PointCloud::new(points_in_camera.to_vec());
-        let (source_down, source_features) =
-            prepare_features(&observed, &self.register_params(NormalOrientation::TowardViewpoint(Point3::origin())))?;
+        let (source_down, source_features) = prepare_features(
+            &observed,
+            &self.register_params(NormalOrientation::TowardViewpoint(Point3::origin())),
+        )?;
         // The model keeps its exact face normals (PCA signs would be wrong on concave parts).
         let target_down = voxel_downsample(&self.model.points_in_object, self.voxel_m)?;
         let target_tree = KdTree3::new(&target_down.points)?;
-        let target_features = compute_fpfh(&target_down, &target_tree, &self.register_params(NormalOrientation::Unoriented).fpfh)?;
+        let target_features = compute_fpfh(
+            &target_down,
+            &target_tree,
+            &self.register_params(NormalOrientation::Unoriented).fpfh,
+        )?;
         // A partial view matches its model less cleanly than two full clouds do: several RANSAC
         // hypotheses, each refined, and the one the observation supports best wins.
         let mut best: Option<PoseEstimate> = None;
+        let voxel_m = self.voxel_m;
+        let consider = |best: &mut Option<PoseEstimate>, candidate: Option<PoseEstimate>| {
+            let score = |e: &PoseEstimate| e.fitness - e.inlier_rmse_m / voxel_m;
+            if let Some(c) = candidate
+                && best.as_ref().is_none_or(|b| score(&c) > score(b))
+            {
+                *best = Some(c);
+            }
+        };
         for seed in 0..self.params.hypotheses.max(1) {
             let mut global_params = self.register_params(NormalOrientation::Unoriented).global;
             global_params.seed = seed;
-            let global = global_registration(&source_down, &source_features, &target_down, &target_features, &global_params)?;
-            let coarse = self.refine(points_in_camera, &global.target_from_source, 1.5 * self.voxel_m)?;
-            let fine = self.refine(points_in_camera, &coarse.camera_from_object.inverse(), 0.5 * self.voxel_m)?;
-            let score = |e: &PoseEstimate| e.fitness - e.inlier_rmse_m / self.voxel_m;
-            if best.as_ref().is_none_or(|b| score(&fine) > score(b)) {
-                best = Some(fine);
+            let global = match global_registration(
+                &source_down,
+                &source_features,
+                &target_down,
+                &target_features,
+                &global_params,
+            ) {
+                Ok(g) => g,
+                Err(GeometryError::NoConsensus { .. }) => break,
+                Err(e) => return Err(e),
+            };
+            consider(
+                &mut best,
+                lost_as_none(
+                    self.refine_coarse_to_fine(points_in_camera, &global.target_from_source),
+                )?,
+            );
+        }
+        // Small or symmetric objects give FPFH little to match: when no hypothesis explains the
+        // view well, start ICP from the 24 rotations of the cube group, each also turned about
+        // the viewing axis, with the model centred behind the observed surface.
+        if best.as_ref().is_none_or(|b| b.fitness < 0.9) {
+            let observed_centroid = fmimic_shared::geometry::centroid(points_in_camera).ok_or(
+                GeometryError::EmptyInput {
+                    what: "object pose initialisation",
+                },
+            )?;
+            let model_centroid = self
+                .model
+                .points_in_object
+                .centroid()
+                .unwrap_or_else(Point3::origin);
+            let behind = observed_centroid.coords.normalize() * (self.model.diameter_m / 4.0);
+            for rotation in cube_rotations() {
+                for k in 0..3 {
+                    let turn = nalgebra::UnitQuaternion::from_axis_angle(
+                        &nalgebra::Vector3::z_axis(),
+                        k as f64 * std::f64::consts::FRAC_PI_6,
+                    );
+                    let camera_from_object_rotation = turn * rotation;
+                    let t = observed_centroid.coords + behind
+                        - camera_from_object_rotation * model_centroid.coords;
+                    let camera_from_object =
+                        Isometry3::from_parts(t.into(), camera_from_object_rotation);
+                    consider(
+                        &mut best,
+                        lost_as_none(self.refine_coarse_to_fine(
+                            points_in_camera,
+                            &camera_from_object.inverse(),
+                        ))?,
+                    );
+                }
             }
         }
-        let estimate = best.ok_or(GeometryError::NoConsensus { what: "object pose initialisation", best: 0, required: 1 })?;
+        let estimate = best.ok_or(GeometryError::NoConsensus {
+            what: "object pose initialisation",
+            best: 0,
+            required: 1,
+        })?;
+        self.previous = None;
         self.last = Some(estimate);
         Ok(estimate)
     }
 
+    /// Where the object should be now: the last pose moved on by the last inter-frame motion.
+    fn predicted(&self) -> Option<Isometry3<f64>> {
+        let last = self.last?.camera_from_object;
+        Some(match self.previous {
+            Some(previous) => last * (previous.camera_from_object.inverse() * last),
+            None => last,
+        })
+    }
+
     /// The next frame: ICP from the previous pose; re-initialises when tracking was lost.
-    /// Too few points (occlusion) keeps the previous pose and returns `None`.
-    pub fn track(&mut self, points_in_camera: &[Point3<f64>]) -> Result<Option<PoseEstimate>, GeometryError> {
+    /// Too few points (occlusion), or a frame the object cannot be found in, keeps the previous
+    /// pose and returns `None`; bad input (non-finite points) is an error.
+    pub fn track(
+        &mut self,
+        points_in_camera: &[Point3<f64>],
+    ) -> Result<Option<PoseEstimate>, GeometryError> {
         if points_in_camera.len() < self.params.min_points {
             return Ok(None);
         }
-        let Some(last) = self.last else { return self.initialize(points_in_camera).map(Some) };
-        let estimate = self.refine(points_in_camera, &last.camera_from_object.inverse(), self.params.tracking_distance_m)?;
-        let estimate = if estimate.fitness < 0.5 { self.initialize(points_in_camera)? } else { estimate };
-        self.last = Some(estimate);
-        Ok(Some(estimate))
+        fmimic_shared::geometry::check_points(points_in_camera, "object pose tracking")?;
+        // Coarse-to-fine ICP from the constant-velocity prediction.
+        let d = self.params.tracking_distance_m;
+        let refined = match self.predicted() {
+            Some(prediction) => {
+                match lost_as_none(self.refine(points_in_camera, &prediction.inverse(), 3.0 * d))? {
+                    Some(coarse) => lost_as_none(self.refine(
+                        points_in_camera,
+                        &coarse.camera_from_object.inverse(),
+                        d,
+                    ))?,
+                    None => None,
+                }
+            }
+            None => None,
+        };
+        // A weak track is replaced by a fresh detection only when that explains the view better.
+        let voxel_m = self.voxel_m;
+        let score = |e: &PoseEstimate| e.fitness - e.inlier_rmse_m / voxel_m;
+        let estimate = match refined {
+            Some(e) if e.fitness >= 0.5 => Some(e),
+            weak => match (weak, lost_as_none(self.initialize(points_in_camera))?) {
+                (Some(t), Some(i)) => Some(if score(&i) > score(&t) { i } else { t }),
+                (t, i) => i.or(t),
+            },
+        };
+        if let Some(e) = estimate {
+            self.previous = if refined.is_some_and(|r| r.fitness >= 0.5) {
+                self.last
+            } else {
+                None
+            };
+            self.last = Some(e);
+        }
+        Ok(estimate)
+    }
+}
+
+/// The 24 proper rotations of the cube (the octahedral group).
+fn cube_rotations() -> Vec<nalgebra::UnitQuaternion<f64>> {
+    use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3};
+    let axes: [Vector3<f64>; 6] = [
+        Vector3::x(),
+        -Vector3::x(),
+        Vector3::y(),
+        -Vector3::y(),
+        Vector3::z(),
+        -Vector3::z(),
+    ];
+    let mut out = Vec::with_capacity(24);
+    for x in &axes {
+        for y in &axes {
+            if x.dot(y).abs() > 0.5 {
+                continue;
+            }
+            let z = x.cross(y);
+            let m = Matrix3::from_columns(&[*x, *y, z]);
+            out.push(UnitQuaternion::from_rotation_matrix(
+                &Rotation3::from_matrix_unchecked(m),
+            ));
+        }
+    }
+    out
+}
+
+/// Failures that mean "not found in this frame" become `None`; others stay errors.
+fn lost_as_none(
+    r: Result<PoseEstimate, GeometryError>,
+) -> Result<Option<PoseEstimate>, GeometryError> {
+    match r {
+        Ok(e) => Ok(Some(e)),
+        Err(
+            GeometryError::TooFewPoints { .. }
+            | GeometryError::NoConsensus { .. }
+            | GeometryError::Degenerate { .. },
+        ) => Ok(None),
+        Err(e) => Err(e),
     }
 }
 
@@ -171,16 +366,39 @@ pub struct PoseError {
     pub translation_m: f64,
     /// Rotation angle between the two orientations, radians (meaningless for symmetric objects).
     pub rotation_rad: f64,
-    /// ADD-S (Hinterstoisser et al. 2012): mean distance from each model point under the estimate
-    /// to the closest model point under the reference — fair to symmetric objects. Metres.
+    /// ADD-S (Hinterstoisser et al. 2012): mean distance from each model point under the
+    /// estimate to the model surface under the reference — fair to symmetric objects. The
+    /// surface distance is the point-to-plane distance to the nearest reference sample (capped
+    /// by the point distance), so the sampling density of the model does not bias it. Metres.
     pub add_s_m: f64,
 }
 
-pub fn pose_error(model: &ObjectModel, estimate: &Isometry3<f64>, reference: &Isometry3<f64>) -> Result<PoseError, GeometryError> {
-    let points = strided(&model.points_in_object.points, 2000);
-    let reference_points: Vec<Point3<f64>> = points.iter().map(|p| reference * p).collect();
-    let tree = KdTree3::new(&reference_points)?;
-    let add_s = points.iter().map(|p| tree.nearest(&(estimate * p)).distance_sq.sqrt()).sum::<f64>() / points.len() as f64;
+pub fn pose_error(
+    model: &ObjectModel,
+    estimate: &Isometry3<f64>,
+    reference: &Isometry3<f64>,
+) -> Result<PoseError, GeometryError> {
+    let reference_cloud = model.points_in_object.transformed(reference);
+    let normals = reference_cloud
+        .normals
+        .as_ref()
+        .ok_or(GeometryError::EmptyInput {
+            what: "model normals",
+        })?;
+    let tree = KdTree3::new(&reference_cloud.points)?;
+    let queries = strided(&model.points_in_object.points, 2000);
+    let add_s = queries
+        .iter()
+        .map(|p| {
+            let q = estimate * p;
+            let nn = tree.nearest(&q);
+            let plane = normals[nn.index]
+                .dot(&(q - reference_cloud.points[nn.index]))
+                .abs();
+            plane.min(nn.distance_sq.sqrt())
+        })
+        .sum::<f64>()
+        / queries.len() as f64;
     Ok(PoseError {
         translation_m: (estimate.translation.vector - reference.translation.vector).norm(),
         rotation_rad: estimate.rotation.angle_to(&reference.rotation),
@@ -202,7 +420,9 @@ mod tests {
     /// An L-shaped object (no symmetry) seen from a camera: points of the faces toward it.
     fn l_object() -> ObjectModel {
         let piece = |hx, hy, hz, x, z| ObjectPiece {
-            shape: PieceShape::Box { half_extents: Vector3::new(hx, hy, hz) },
+            shape: PieceShape::Box {
+                half_extents: Vector3::new(hx, hy, hz),
+            },
             object_from_piece: Isometry3::translation(x, 0.0, z),
             collides: true,
         };
@@ -211,7 +431,10 @@ mod tests {
             mask_id: 1,
             joint: "free".into(),
             parent: String::new(),
-            pieces: vec![piece(0.06, 0.03, 0.01, 0.0, 0.01), piece(0.01, 0.03, 0.04, -0.05, 0.05)],
+            pieces: vec![
+                piece(0.06, 0.03, 0.01, 0.0, 0.01),
+                piece(0.01, 0.03, 0.04, -0.05, 0.05),
+            ],
         })
         .unwrap()
     }
@@ -220,7 +443,13 @@ mod tests {
     fn view(model: &ObjectModel, camera_from_object: &Isometry3<f64>) -> Vec<Point3<f64>> {
         let cloud = model.points_in_object.transformed(camera_from_object);
         let normals = cloud.normals.clone().unwrap();
-        cloud.points.iter().zip(normals).filter(|(p, n)| n.dot(&p.coords) < -1e-3).map(|(p, _)| *p).collect()
+        cloud
+            .points
+            .iter()
+            .zip(normals)
+            .filter(|(p, n)| n.dot(&p.coords) < -1e-3)
+            .map(|(p, _)| *p)
+            .collect()
     }
 
     #[test]
@@ -234,7 +463,10 @@ mod tests {
         let first = tracker.initialize(&view(&model, &truth)).unwrap();
         let e = pose_error(&model, &first.camera_from_object, &truth).unwrap();
         assert!(e.translation_m < 0.003 && e.rotation_rad < 0.03, "{e:?}");
-        let step = Isometry3::new(Vector3::new(0.004, 0.002, -0.003), Vector3::new(0.02, -0.01, 0.03));
+        let step = Isometry3::new(
+            Vector3::new(0.004, 0.002, -0.003),
+            Vector3::new(0.02, -0.01, 0.03),
+        );
         for _ in 0..10 {
             truth = step * truth;
             let est = tracker.track(&view(&model, &truth)).unwrap().unwrap();
@@ -246,7 +478,10 @@ mod tests {
     #[test]
     fn too_few_points_is_reported() {
         let mut tracker = ObjectTracker::new(l_object(), TrackerParams::default()).unwrap();
-        assert!(matches!(tracker.initialize(&[Point3::origin(); 3]), Err(GeometryError::TooFewPoints { .. })));
+        assert!(matches!(
+            tracker.initialize(&[Point3::origin(); 3]),
+            Err(GeometryError::TooFewPoints { .. })
+        ));
         assert_eq!(tracker.track(&[Point3::origin(); 3]).unwrap(), None);
     }
 }

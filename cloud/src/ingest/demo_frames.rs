@@ -76,14 +76,21 @@ pub struct FrameReader {
 
 impl std::fmt::Debug for FrameReader {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("FrameReader").field("path", &self.path).field("index", &self.index).finish()
+        f.debug_struct("FrameReader")
+            .field("path", &self.path)
+            .field("index", &self.index)
+            .finish()
     }
 }
 
 fn le_u16(data: &[u8], width: usize, height: usize, step: usize) -> Vec<u16> {
     let mut out = Vec::with_capacity(width * height);
     for row in data.chunks_exact(step).take(height) {
-        out.extend(row[..2 * width].chunks_exact(2).map(|b| u16::from_le_bytes([b[0], b[1]])));
+        out.extend(
+            row[..2 * width]
+                .chunks_exact(2)
+                .map(|b| u16::from_le_bytes([b[0], b[1]])),
+        );
     }
     out
 }
@@ -91,7 +98,11 @@ fn le_u16(data: &[u8], width: usize, height: usize, step: usize) -> Vec<u16> {
 fn le_f32(data: &[u8], width: usize, height: usize, step: usize) -> Vec<f32> {
     let mut out = Vec::with_capacity(width * height);
     for row in data.chunks_exact(step).take(height) {
-        out.extend(row[..4 * width].chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])));
+        out.extend(
+            row[..4 * width]
+                .chunks_exact(4)
+                .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])),
+        );
     }
     out
 }
@@ -124,27 +135,66 @@ impl FrameReader {
     }
 
     fn message_error(&self, topic: &str, log_time_ns: u64, reason: String) -> IngestError {
-        IngestError::Message { path: self.path.clone(), topic: topic.to_owned(), index: self.index, log_time_ns, reason }
+        IngestError::Message {
+            path: self.path.clone(),
+            topic: topic.to_owned(),
+            index: self.index,
+            log_time_ns,
+            reason,
+        }
     }
 
     fn finish_partial(&mut self, p: Partial) -> Option<Result<Frame, IngestError>> {
         let calibration = match p.calibration.or_else(|| self.last_calibration.clone()) {
             Some(c) => c,
-            None => return Some(Err(self.message_error(&self.map.calibration.clone(), p.log_time_ns, "no camera calibration before this frame".into()))),
+            None => {
+                return Some(Err(self.message_error(
+                    &self.map.calibration.clone(),
+                    p.log_time_ns,
+                    "no camera calibration before this frame".into(),
+                )));
+            }
         };
         self.last_calibration = Some(calibration.clone());
         let depth = p.depth?; // a timestamp without depth (e.g. a lone pose) is no frame
         let k = calibration.k;
-        let intrinsics = match PinholeIntrinsics::new(k[0], k[4], k[2], k[5], calibration.width as usize, calibration.height as usize) {
+        let intrinsics = match PinholeIntrinsics::new(
+            k[0],
+            k[4],
+            k[2],
+            k[5],
+            calibration.width as usize,
+            calibration.height as usize,
+        ) {
             Ok(i) => i,
-            Err(e) => return Some(Err(self.message_error(&self.map.calibration.clone(), p.log_time_ns, e.to_string()))),
+            Err(e) => {
+                return Some(Err(self.message_error(
+                    &self.map.calibration.clone(),
+                    p.log_time_ns,
+                    e.to_string(),
+                )));
+            }
         };
-        let frame = Frame { index: self.index, log_time_ns: p.log_time_ns, intrinsics, depth, mask: p.mask, gt_camera_from_object: p.gt };
+        let frame = Frame {
+            index: self.index,
+            log_time_ns: p.log_time_ns,
+            intrinsics,
+            depth,
+            mask: p.mask,
+            gt_camera_from_object: p.gt,
+        };
         self.index += 1;
         Some(Ok(frame))
     }
 
-    fn decode_image(&mut self, channel_id: u16, schema: &std::sync::Arc<super::SchemaInfo>, topic: &str, t: u64, data: &[u8]) -> Result<RawImage, IngestError> {
+    fn decode_image(
+        &mut self,
+        channel_id: u16,
+        schema: &std::sync::Arc<super::SchemaInfo>,
+        topic: &str,
+        t: u64,
+        data: &[u8],
+    ) -> Result<RawImage, IngestError> {
         if !self.decoders.contains_key(&channel_id) {
             let d = ProtobufDecoder::new(schema).map_err(|reason| IngestError::Schema {
                 path: self.path.clone(),
@@ -154,7 +204,9 @@ impl FrameReader {
             })?;
             self.decoders.insert(channel_id, d);
         }
-        let fields = self.decoders[&channel_id].decode(data).map_err(|r| self.message_error(topic, t, r))?;
+        let fields = self.decoders[&channel_id]
+            .decode(data)
+            .map_err(|r| self.message_error(topic, t, r))?;
         if schema.name == "foxglove.CameraCalibration" {
             return Err(self.message_error(topic, t, "calibration decoded as an image".into()));
         }
@@ -173,7 +225,11 @@ impl FrameReader {
                 return self.finish_partial(p);
             };
             let (channel, log_time_ns, data) = match event {
-                Ok(McapEvent::Message { channel, log_time_ns, data }) => (channel, log_time_ns, data),
+                Ok(McapEvent::Message {
+                    channel,
+                    log_time_ns,
+                    data,
+                }) => (channel, log_time_ns, data),
                 Ok(_) => continue,
                 Err(e) => {
                     self.done = true;
@@ -181,25 +237,45 @@ impl FrameReader {
                 }
             };
             let topic = channel.topic.as_str();
-            let is_camera = topic == self.map.depth || topic == self.map.calibration || topic == self.map.mask;
+            let is_camera =
+                topic == self.map.depth || topic == self.map.calibration || topic == self.map.mask;
             let is_gt = self.read_gt && topic == self.map.gt_objects;
             if !(is_camera || is_gt) {
                 continue;
             }
             // A new timestamp closes the frame being assembled.
             let mut finished = None;
-            if self.partial.as_ref().is_some_and(|p| p.log_time_ns != log_time_ns) {
+            if self
+                .partial
+                .as_ref()
+                .is_some_and(|p| p.log_time_ns != log_time_ns)
+            {
                 finished = self.partial.take();
             }
-            let partial = self.partial.get_or_insert_with(|| Partial { log_time_ns, ..Partial::default() });
+            let partial = self.partial.get_or_insert_with(|| Partial {
+                log_time_ns,
+                ..Partial::default()
+            });
             let _ = partial;
             let result: Result<(), IngestError> = (|| {
                 if is_gt {
-                    let v: serde_json::Value = serde_json::from_slice(&data).map_err(|e| self.message_error(topic, log_time_ns, e.to_string()))?;
-                    let objects = v.get("objects").and_then(|o| o.as_array()).cloned().unwrap_or_default();
+                    let v: serde_json::Value = serde_json::from_slice(&data)
+                        .map_err(|e| self.message_error(topic, log_time_ns, e.to_string()))?;
+                    let objects = v
+                        .get("objects")
+                        .and_then(|o| o.as_array())
+                        .cloned()
+                        .unwrap_or_default();
                     for o in objects {
-                        let (Some(name), Some(pose)) = (o.get("name").and_then(|n| n.as_str()), o.get("camera_from_object").and_then(json_pose)) else {
-                            return Err(self.message_error(topic, log_time_ns, "object without name or camera_from_object".into()));
+                        let (Some(name), Some(pose)) = (
+                            o.get("name").and_then(|n| n.as_str()),
+                            o.get("camera_from_object").and_then(json_pose),
+                        ) else {
+                            return Err(self.message_error(
+                                topic,
+                                log_time_ns,
+                                "object without name or camera_from_object".into(),
+                            ));
                         };
                         if let Some(p) = self.partial.as_mut() {
                             p.gt.insert(name.to_owned(), pose);
@@ -208,34 +284,61 @@ impl FrameReader {
                     return Ok(());
                 }
                 let Some(schema) = channel.schema.clone() else {
-                    return Err(self.message_error(topic, log_time_ns, "camera channel without a schema".into()));
+                    return Err(self.message_error(
+                        topic,
+                        log_time_ns,
+                        "camera channel without a schema".into(),
+                    ));
                 };
                 if topic == self.map.calibration {
                     if !self.decoders.contains_key(&channel.channel_id) {
-                        let d = ProtobufDecoder::new(&schema).map_err(|reason| IngestError::Schema { path: self.path.clone(), topic: topic.to_owned(), schema: schema.name.clone(), reason })?;
+                        let d = ProtobufDecoder::new(&schema).map_err(|reason| {
+                            IngestError::Schema {
+                                path: self.path.clone(),
+                                topic: topic.to_owned(),
+                                schema: schema.name.clone(),
+                                reason,
+                            }
+                        })?;
                         self.decoders.insert(channel.channel_id, d);
                     }
-                    let f = self.decoders[&channel.channel_id].decode(&data).map_err(|r| self.message_error(topic, log_time_ns, r))?;
-                    let c = CameraCalibration::from_fields(&f).map_err(|r| self.message_error(topic, log_time_ns, r))?;
+                    let f = self.decoders[&channel.channel_id]
+                        .decode(&data)
+                        .map_err(|r| self.message_error(topic, log_time_ns, r))?;
+                    let c = CameraCalibration::from_fields(&f)
+                        .map_err(|r| self.message_error(topic, log_time_ns, r))?;
                     if let Some(p) = self.partial.as_mut() {
                         p.calibration = Some(c);
                     }
                     return Ok(());
                 }
-                let img = self.decode_image(channel.channel_id, &schema, topic, log_time_ns, &data)?;
+                let img =
+                    self.decode_image(channel.channel_id, &schema, topic, log_time_ns, &data)?;
                 let (w, h, step) = (img.width as usize, img.height as usize, img.step as usize);
                 if topic == self.map.depth {
                     let depth = match img.encoding.as_str() {
-                        "16UC1" | "mono16" => DepthBuffer::Millimetres(le_u16(&img.data, w, h, step)),
+                        "16UC1" | "mono16" => {
+                            DepthBuffer::Millimetres(le_u16(&img.data, w, h, step))
+                        }
                         "32FC1" => DepthBuffer::Metres(le_f32(&img.data, w, h, step)),
-                        other => return Err(self.message_error(topic, log_time_ns, format!("depth encoding {other:?} is neither 16UC1 nor 32FC1"))),
+                        other => {
+                            return Err(self.message_error(
+                                topic,
+                                log_time_ns,
+                                format!("depth encoding {other:?} is neither 16UC1 nor 32FC1"),
+                            ));
+                        }
                     };
                     if let Some(p) = self.partial.as_mut() {
                         p.depth = Some(depth);
                     }
                 } else {
                     if !matches!(img.encoding.as_str(), "16UC1" | "mono16") {
-                        return Err(self.message_error(topic, log_time_ns, format!("mask encoding {:?} is not 16UC1", img.encoding)));
+                        return Err(self.message_error(
+                            topic,
+                            log_time_ns,
+                            format!("mask encoding {:?} is not 16UC1", img.encoding),
+                        ));
                     }
                     if let Some(p) = self.partial.as_mut() {
                         p.mask = Some(le_u16(&img.data, w, h, step));

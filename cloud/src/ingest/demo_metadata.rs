@@ -21,14 +21,27 @@ const MAX_METADATA_BYTES: u64 = 64 * 1024 * 1024;
 /// The shape of one piece of an object, in the piece frame (MuJoCo's size conventions).
 #[derive(Debug, Clone, PartialEq)]
 pub enum PieceShape {
-    Box { half_extents: Vector3<f64> },
-    Sphere { radius: f64 },
+    Box {
+        half_extents: Vector3<f64>,
+    },
+    Sphere {
+        radius: f64,
+    },
     /// Axis along z.
-    Cylinder { radius: f64, half_height: f64 },
+    Cylinder {
+        radius: f64,
+        half_height: f64,
+    },
     /// Axis along z; `half_length` of the segment between the two sphere centres.
-    Capsule { radius: f64, half_length: f64 },
+    Capsule {
+        radius: f64,
+        half_length: f64,
+    },
     /// A convex mesh.
-    Mesh { vertices: Vec<Point3<f64>>, faces: Vec<[usize; 3]> },
+    Mesh {
+        vertices: Vec<Point3<f64>>,
+        faces: Vec<[usize; 3]>,
+    },
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -98,23 +111,36 @@ fn yes() -> bool {
 fn piece(raw: RawPiece) -> Result<ObjectPiece, String> {
     let size = |n: usize| -> Result<&[f64], String> {
         if raw.size.len() < n || raw.size[..n].iter().any(|v| !v.is_finite() || *v <= 0.0) {
-            return Err(format!("{} piece needs {n} positive sizes, got {:?}", raw.kind, raw.size));
+            return Err(format!(
+                "{} piece needs {n} positive sizes, got {:?}",
+                raw.kind, raw.size
+            ));
         }
         Ok(&raw.size[..n])
     };
     let shape = match raw.kind.as_str() {
         "box" => {
             let s = size(3)?;
-            PieceShape::Box { half_extents: Vector3::new(s[0], s[1], s[2]) }
+            PieceShape::Box {
+                half_extents: Vector3::new(s[0], s[1], s[2]),
+            }
         }
-        "sphere" => PieceShape::Sphere { radius: size(1)?[0] },
+        "sphere" => PieceShape::Sphere {
+            radius: size(1)?[0],
+        },
         "cylinder" => {
             let s = size(2)?;
-            PieceShape::Cylinder { radius: s[0], half_height: s[1] }
+            PieceShape::Cylinder {
+                radius: s[0],
+                half_height: s[1],
+            }
         }
         "capsule" => {
             let s = size(2)?;
-            PieceShape::Capsule { radius: s[0], half_length: s[1] }
+            PieceShape::Capsule {
+                radius: s[0],
+                half_length: s[1],
+            }
         }
         "mesh" => {
             let n = raw.vertices.len();
@@ -128,7 +154,11 @@ fn piece(raw: RawPiece) -> Result<ObjectPiece, String> {
                 return Err("mesh piece has no faces".into());
             }
             PieceShape::Mesh {
-                vertices: raw.vertices.iter().map(|v| Point3::new(v[0], v[1], v[2])).collect(),
+                vertices: raw
+                    .vertices
+                    .iter()
+                    .map(|v| Point3::new(v[0], v[1], v[2]))
+                    .collect(),
                 faces: raw.faces,
             }
         }
@@ -159,9 +189,16 @@ impl DemoMetadata {
             .parse()
             .map_err(|e| format!("format_version: {e}"))?;
         if format_version != 1 {
-            return Err(format!("format_version {format_version}, this build reads 1"));
+            return Err(format!(
+                "format_version {format_version}, this build reads 1"
+            ));
         }
-        let number = |k: &str| entries.get(k).map(|v| v.parse::<f64>().map_err(|e| format!("{k}: {e}"))).transpose();
+        let number = |k: &str| {
+            entries
+                .get(k)
+                .map(|v| v.parse::<f64>().map_err(|e| format!("{k}: {e}")))
+                .transpose()
+        };
         let objects: Vec<RawObject> = match entries.get("objects") {
             Some(json) => serde_json::from_str(json).map_err(|e| format!("objects: {e}"))?,
             None => Vec::new(),
@@ -175,7 +212,13 @@ impl DemoMetadata {
                     .map(piece)
                     .collect::<Result<Vec<_>, _>>()
                     .map_err(|e| format!("object {}: {e}", o.name))?;
-                Ok(ObjectDescription { name: o.name, mask_id: o.mask_id, joint: o.joint, parent: o.parent, pieces })
+                Ok(ObjectDescription {
+                    name: o.name,
+                    mask_id: o.mask_id,
+                    joint: o.joint,
+                    parent: o.parent,
+                    pieces,
+                })
             })
             .collect::<Result<Vec<_>, String>>()?;
         let mask_labels = match entries.get("mask_labels") {
@@ -197,25 +240,45 @@ impl DemoMetadata {
 
 /// `{"labels": {"1": "table", …}}` (or the bare map) → id → name.
 pub fn parse_mask_labels(json: &str) -> Result<BTreeMap<u16, String>, String> {
-    let value: serde_json::Value = serde_json::from_str(json).map_err(|e| format!("mask labels: {e}"))?;
-    let map = value.get("labels").unwrap_or(&value).as_object().ok_or("mask labels: not a map")?;
+    let value: serde_json::Value =
+        serde_json::from_str(json).map_err(|e| format!("mask labels: {e}"))?;
+    let map = value
+        .get("labels")
+        .unwrap_or(&value)
+        .as_object()
+        .ok_or("mask labels: not a map")?;
     map.iter()
         .map(|(k, v)| {
-            let id = k.parse::<u16>().map_err(|_| format!("mask labels: id {k:?} is not a u16"))?;
-            let name = v.as_str().ok_or_else(|| format!("mask labels: name of {id} is not a string"))?;
+            let id = k
+                .parse::<u16>()
+                .map_err(|_| format!("mask labels: id {k:?} is not a u16"))?;
+            let name = v
+                .as_str()
+                .ok_or_else(|| format!("mask labels: name of {id} is not a string"))?;
             Ok((id, name.to_owned()))
         })
         .collect()
 }
 
 /// The entries of the metadata record called `name`, if the file has one.
-pub fn read_metadata(path: &Path, name: &str) -> Result<Option<BTreeMap<String, String>>, IngestError> {
-    let io = |source| IngestError::Io { path: path.to_owned(), source };
-    let corrupt = |reason: String| IngestError::Mcap { path: path.to_owned(), messages: 0, reason };
+pub fn read_metadata(
+    path: &Path,
+    name: &str,
+) -> Result<Option<BTreeMap<String, String>>, IngestError> {
+    let io = |source| IngestError::Io {
+        path: path.to_owned(),
+        source,
+    };
+    let corrupt = |reason: String| IngestError::Mcap {
+        path: path.to_owned(),
+        messages: 0,
+        reason,
+    };
     let mut file = File::open(path).map_err(io)?;
     let size = file.metadata().map_err(io)?.len();
-    let options =
-        SummaryReaderOptions::default().with_file_size(size).with_record_length_limit(MAX_RECORD_BYTES);
+    let options = SummaryReaderOptions::default()
+        .with_file_size(size)
+        .with_record_length_limit(MAX_RECORD_BYTES);
     let mut reader = SummaryReader::new_with_options(options);
     while let Some(event) = reader.next_event() {
         match event.map_err(|e| corrupt(format!("summary: {e}")))? {
@@ -240,16 +303,96 @@ pub fn read_metadata(path: &Path, name: &str) -> Result<Option<BTreeMap<String, 
         }
         return Ok(None);
     };
-    let Some(index) = summary.metadata_indexes.iter().find(|m| m.name == name) else { return Ok(None) };
-    if index.length < 9 || index.length > MAX_METADATA_BYTES || index.offset.saturating_add(index.length) > size {
-        return Err(corrupt(format!("metadata index of {name:?} points outside the file")));
+    let Some(index) = summary.metadata_indexes.iter().find(|m| m.name == name) else {
+        return Ok(None);
+    };
+    if index.length < 9
+        || index.length > MAX_METADATA_BYTES
+        || index.offset.saturating_add(index.length) > size
+    {
+        return Err(corrupt(format!(
+            "metadata index of {name:?} points outside the file"
+        )));
     }
     file.seek(SeekFrom::Start(index.offset)).map_err(io)?;
     let mut buf = vec![0u8; index.length as usize];
     file.read_exact(&mut buf).map_err(io)?;
     match mcap::parse_record(buf[0], &buf[9..]) {
         Ok(Record::Metadata(m)) if m.name == name => Ok(Some(m.metadata)),
-        Ok(_) => Err(corrupt(format!("metadata index of {name:?} points at another record"))),
+        Ok(_) => Err(corrupt(format!(
+            "metadata index of {name:?} points at another record"
+        ))),
         Err(e) => Err(corrupt(format!("metadata {name:?}: {e}"))),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn entries(objects: &str) -> BTreeMap<String, String> {
+        BTreeMap::from([
+            ("format_version".to_owned(), "1".to_owned()),
+            ("task".to_owned(), "pick_up_cup".to_owned()),
+            ("fps".to_owned(), "30".to_owned()),
+            ("objects".to_owned(), objects.to_owned()),
+            (
+                "mask_labels".to_owned(),
+                r#"{"labels": {"0": "background", "1": "cup"}}"#.to_owned(),
+            ),
+        ])
+    }
+
+    #[test]
+    fn parses_pieces_and_labels() {
+        let m = DemoMetadata::from_entries(&entries(
+            r#"[{"name": "cup", "mask_id": 1, "joint": "free", "parent": "",
+                 "pieces": [{"type": "cylinder", "size": [0.04, 0.05], "pos": [0, 0, 0.05], "quat": [1, 0, 0, 0]},
+                            {"type": "box", "size": [0.01, 0.01, 0.01], "collides": false}]}]"#,
+        ))
+        .unwrap();
+        assert_eq!(m.fps, Some(30.0));
+        assert_eq!(m.mask_labels[&1], "cup");
+        let cup = &m.objects[0];
+        assert_eq!(cup.pieces.len(), 2);
+        assert_eq!(
+            cup.pieces[0].shape,
+            PieceShape::Cylinder {
+                radius: 0.04,
+                half_height: 0.05
+            }
+        );
+        assert!(!cup.pieces[1].collides);
+    }
+
+    #[test]
+    fn bad_metadata_is_an_error_naming_what_is_wrong() {
+        let cases = [
+            (
+                r#"[{"name": "x", "mask_id": 1, "pieces": [{"type": "torus", "size": [1]}]}]"#,
+                "unknown piece type",
+            ),
+            (
+                r#"[{"name": "x", "mask_id": 1, "pieces": [{"type": "box", "size": [0.1, -1, 0.1]}]}]"#,
+                "positive sizes",
+            ),
+            (
+                r#"[{"name": "x", "mask_id": 1, "pieces": [{"type": "mesh", "vertices": [[0,0,0],[1,0,0],[0,1,0],[0,0,1]], "faces": [[0,1,9]]}]}]"#,
+                "indexes past",
+            ),
+            (r#"not json"#, "objects"),
+        ];
+        for (objects, expected) in cases {
+            let e = DemoMetadata::from_entries(&entries(objects)).unwrap_err();
+            assert!(e.contains(expected), "{e}");
+        }
+        let mut wrong = entries("[]");
+        wrong.insert("format_version".into(), "7".into());
+        assert!(
+            DemoMetadata::from_entries(&wrong)
+                .unwrap_err()
+                .contains("format_version 7")
+        );
+        assert!(parse_mask_labels(r#"{"labels": {"x": "cup"}}"#).is_err());
     }
 }

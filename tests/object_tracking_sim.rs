@@ -1,0 +1,57 @@
+//! Object pose tracks from sim recordings, checked against the recordings' ground truth: every
+//! movable object is located on its first visible frame by global registration against its
+//! model and then tracked by ICP.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use fmimic::demo::track_objects;
+
+fn record(task: &str, out: &std::path::Path) {
+    let output = fmimic::env::python_module("fmimic_sim")
+        .args([
+            "record",
+            "--task",
+            task,
+            "--variant",
+            "seen",
+            "--seed",
+            "5",
+            "--fps",
+            "5",
+        ])
+        .args(["--width", "320", "--height", "240"])
+        .arg("--out")
+        .arg(out)
+        .output()
+        .expect("start the sim recorder (run infra/setup.sh)");
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+}
+
+#[test]
+fn rigid_objects_are_tracked_within_tolerance() {
+    for task in ["pick_up_cup", "stack_block"] {
+        let path =
+            std::env::temp_dir().join(format!("fmimic-track-{}-{task}.mcap", std::process::id()));
+        record(task, &path);
+        let (frames, objects) = track_objects(&path, task).unwrap();
+        assert!(frames > 10);
+        assert!(!objects.is_empty(), "{task}: no movable object");
+        for o in &objects {
+            // Tolerances: ADD-S (surface distance, symmetric-aware) median ≤ 2 mm, p95 ≤ 5 mm;
+            // measured ≈ 0.1–0.2 mm median on these tasks.
+            // Tracked in every frame it is visible in (occluded frames keep the last pose).
+            assert!(o.frames_visible as f64 >= 0.5 * frames as f64, "{o:?}");
+            assert!(
+                o.frames_tracked as f64 >= 0.95 * o.frames_visible as f64,
+                "{o:?}"
+            );
+            assert!(o.first_frame_add_s_mm <= 3.0, "{o:?}");
+            assert!(o.add_s_mm_median <= 2.0 && o.add_s_mm_p95 <= 5.0, "{o:?}");
+        }
+        std::fs::remove_file(&path).ok();
+    }
+}
