@@ -149,3 +149,41 @@ def test_handle_bytes_never_raises_on_hostile_input():
         assert name == "error"
     deep = b"\x81" * 5000 + b"\x00"  # 5000 nested arrays
     assert _reply(handle_bytes(sim, deep))[0] == "error"
+
+
+def test_several_bridges_serve_side_by_side():
+    """Two bridges on one machine, each its own robot and scene, queried from one session."""
+    ports = [_free_port(), _free_port()]
+    env = dict(os.environ, PYTHONPATH=os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    procs = [
+        subprocess.Popen([sys.executable, "-m", "fmimic_sim.bridge", "--robot", f"side{i}", "--listen",
+                          f"tcp/127.0.0.1:{port}"], stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, env=env, text=True)
+        for i, port in enumerate(ports)
+    ]
+    try:
+        for proc in procs:
+            assert proc.stdout.readline().startswith("ready")
+        session = zenoh.open(zenoh_config([], [f"tcp/127.0.0.1:{p}" for p in ports]))
+        try:
+            def call(robot: str, payload: bytes):
+                deadline = time.monotonic() + TIMEOUT_S
+                while time.monotonic() < deadline:
+                    for reply in session.get(p.Keys().robot(robot, "command"), payload=payload, timeout=TIMEOUT_S):
+                        return _reply(reply.ok.payload.to_bytes())
+                    time.sleep(0.05)
+                raise TimeoutError(robot)
+
+            tasks = {"side0": "pick_up_cup", "side1": "stack_block"}
+            for robot, task in tasks.items():
+                name, fields = call(robot, _request(1, {"reset": {"task": task, "variant": "seen", "seed": 2}}))
+                assert name == "observation", fields
+            for robot, task in tasks.items():
+                _, obs = call(robot, _request(2, "observe"))
+                names = {o["name"] for o in obs["objects"]}
+                assert ("cup" in names) == (task == "pick_up_cup"), names
+        finally:
+            session.close()
+    finally:
+        for proc in procs:
+            proc.terminate()
+            proc.wait(timeout=TIMEOUT_S)
