@@ -209,3 +209,46 @@ fn hand_demo_with_moving_camera_and_png_color() {
     assert_eq!(counts["/hand/keypoints"], frames);
     std::fs::remove_file(&path).ok();
 }
+
+#[test]
+fn frame_reader_assembles_every_per_frame_channel() {
+    use fmimic_cloud::ingest::{ChannelMap, FrameReader};
+    for (name, extra) in [
+        ("robot-frames.mcap", &[][..]),
+        ("hand-frames.mcap", &["--hand", "--moving-camera"][..]),
+    ] {
+        let path = temp(name);
+        record(&path, extra);
+        let hand = !extra.is_empty();
+        let frames: Vec<_> = FrameReader::open(&path, ChannelMap::default(), true)
+            .unwrap()
+            .map(Result::unwrap)
+            .collect();
+        let expected: u64 = summarize(&path).unwrap().metadata["fmimic"]["frames"]
+            .parse()
+            .unwrap();
+        assert_eq!(frames.len() as u64, expected, "{name}");
+        for (i, f) in frames.iter().enumerate() {
+            assert_eq!(f.index, i as u64);
+            assert_eq!(
+                (f.intrinsics.width, f.intrinsics.height),
+                (W as usize, H as usize)
+            );
+            assert!(f.mask.is_some() && f.world_from_camera.is_some());
+            assert!(f.gt_camera_from_object.contains_key("cup"));
+            let gt = f.gt_camera_from_gripper.unwrap();
+            if hand {
+                // Thumb tip (4) and index tip (8) straddle the grasp centre (docs/FORMATS.md).
+                let k = f.hand_keypoints_in_camera.as_ref().unwrap();
+                let mid = nalgebra::center(&k[4], &k[8]);
+                assert!((mid.coords - gt.translation.vector).norm() < 1e-6);
+                assert!(f.camera_from_gripper.is_none());
+            } else {
+                let g = f.camera_from_gripper.unwrap();
+                assert!((g.translation.vector - gt.translation.vector).norm() < 1e-9);
+                assert!(f.gripper_width_m.is_some());
+            }
+        }
+        std::fs::remove_file(&path).ok();
+    }
+}

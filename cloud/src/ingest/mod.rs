@@ -7,7 +7,7 @@ mod error;
 pub mod foxglove;
 mod mcap_stream;
 
-pub use demo_frames::{ChannelMap, DepthBuffer, Frame, FrameReader};
+pub use demo_frames::{ChannelMap, DepthBuffer, Frame, FrameReader, HAND_KEYPOINTS};
 pub use demo_metadata::{
     DemoMetadata, ObjectDescription, ObjectPiece, PieceShape, parse_mask_labels, read_metadata,
 };
