@@ -242,6 +242,13 @@ fn frame_reader_assembles_every_per_frame_channel() {
                 let k = f.hand_keypoints_in_camera.as_ref().unwrap();
                 let mid = nalgebra::center(&k[4], &k[8]);
                 assert!((mid.coords - gt.translation.vector).norm() < 1e-6);
+                // The paper's thumb/index construction gives back the gripper frame. The synthetic
+                // thumb curls out of the fingers' plane as a real one does (sim/fmimic_sim/hand.py),
+                // which tilts the fitted plane: measured ≈ 10°; a wrong axis or sign would be ≥ 90°.
+                let g = fmimic_cloud::grounding::gripper_pose_from_hand(k).unwrap();
+                let angle = g.rotation.angle_to(&gt.rotation).to_degrees();
+                assert!((g.translation.vector - gt.translation.vector).norm() < 1e-6);
+                assert!(angle < 15.0, "hand-derived gripper frame off by {angle}°");
                 assert!(f.camera_from_gripper.is_none());
             } else {
                 let g = f.camera_from_gripper.unwrap();
