@@ -13,6 +13,10 @@ import mujoco
 import numpy as np
 
 
+# Sides of the prisms that stand in for colliding cylinders (see `Scene._cylinders_to_prisms`).
+CYLINDER_SIDES = 16
+
+
 def _fmt(v) -> str:
     if isinstance(v, str):
         return v
@@ -81,7 +85,25 @@ class Scene:
         sub(self.asset, "mesh", name=name, vertex=np.asarray(vertices, dtype=float))
         return name
 
+    def _cylinders_to_prisms(self) -> None:
+        """Colliding cylinders become convex 16-sided prisms (MJX prefers faces of at most 20 vertices) of the same radius and height:
+        MJX has no cylinder–box (nor cylinder–mesh) collision, and every scene must run batched
+        in MJX. Visual-only cylinders (contype = conaffinity = 0) stay cylinders."""
+        for geom in self.root.iter("geom"):
+            if geom.get("type") != "cylinder":
+                continue
+            if geom.get("contype") == "0" and geom.get("conaffinity") == "0":
+                continue
+            radius, half_height = (float(x) for x in geom.get("size", "").split()[:2])
+            angles = np.linspace(0.0, 2 * np.pi, CYLINDER_SIDES, endpoint=False)
+            ring = np.stack([radius * np.cos(angles), radius * np.sin(angles)], axis=1)
+            vertices = np.concatenate([np.hstack([ring, np.full((CYLINDER_SIDES, 1), z)]) for z in (-half_height, half_height)])
+            geom.set("type", "mesh")
+            geom.set("mesh", self.add_convex_mesh(vertices))
+            del geom.attrib["size"]
+
     def xml(self) -> str:
+        self._cylinders_to_prisms()
         if self.nuserdata:
             self.root.find("size").set("nuserdata", str(self.nuserdata))
         return ET.tostring(self.root, encoding="unicode")

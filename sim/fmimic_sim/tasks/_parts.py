@@ -100,3 +100,24 @@ def gripper_touches(model, data, body: str) -> bool:
 
 def box(parent, name: str, pos, half, c, **attrs):
     return sub(parent, "geom", name=name, type="box", pos=pos, size=half, rgba=c, **attrs)
+
+
+def cylinder_dims(model, geom_name: str) -> tuple[float, float]:
+    """(radius, half height) of a geom built as a cylinder, whether it stayed a cylinder or was
+    compiled as its convex prism (`Scene._cylinders_to_prisms`). MuJoCo stores mesh vertices in
+    the mesh's inertial frame, so the prism's axis is found as the one along which every vertex
+    sits at ±half height."""
+    import mujoco
+
+    g = model.geom(geom_name).id
+    if model.geom_type[g] == mujoco.mjtGeom.mjGEOM_CYLINDER:
+        return float(model.geom_size[g][0]), float(model.geom_size[g][1])
+    mesh = model.geom_dataid[g]
+    adr, n = model.mesh_vertadr[mesh], model.mesh_vertnum[mesh]
+    v = np.asarray(model.mesh_vert[adr : adr + n], dtype=float)
+    for k in range(3):
+        a = np.abs(v[:, k])
+        if a.max() - a.min() < 1e-6 * max(a.max(), 1e-9):
+            others = np.delete(v, k, axis=1)
+            return float(np.linalg.norm(others, axis=1).max()), float(a.max())
+    raise ValueError(f"geom {geom_name!r} is neither a cylinder nor a cylinder's prism")

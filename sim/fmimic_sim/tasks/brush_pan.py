@@ -49,7 +49,7 @@ def build(scene, rng, variant, cfg):
 
 
 def _markers(model, data):
-    r = model.geom_size[model.geom("pan_bottom").id][0] - WALL
+    r = _parts.cylinder_dims(model, "pan_bottom")[0] - WALL
     c = data.site("pan_floor").xpos
     return _tool.grid_markers(r - 0.03, SPACING) + c[:2], c[2]
 
@@ -72,7 +72,7 @@ def demonstrate(ep, rng):
     h = Human(rng, noise_m=0.004)
     yield from _tool.pick_tool(h, ep, "brush", rng)
     floor = ep.site_pos("pan_floor")
-    r = ep.model.geom_size[ep.model.geom("pan_bottom").id][0] - WALL
+    r = _parts.cylinder_dims(ep.model, "pan_bottom")[0] - WALL
     centre = floor[:2] + rng.uniform(-0.003, 0.003, 2)
     turns = float(rng.uniform(3.5, 5.0))
     # Keep the head (half-diagonal ≈ 2 cm) clear of the wall.

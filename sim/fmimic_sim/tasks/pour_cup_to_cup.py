@@ -81,7 +81,7 @@ def inside(model, data) -> np.ndarray:
     b = model.body("target_cup").id
     p, R = data.xpos[b], data.xmat[b].reshape(3, 3)
     h = (data.site("target_cup_top").xpos - p) @ R[:, 2]
-    r_in = model.geom_size[model.geom("target_cup_bottom").id][0] - WALL
+    r_in = _parts.cylinder_dims(model, "target_cup_bottom")[0] - WALL
     loc = (data.xpos[_beads(model)] - p) @ R
     return (np.hypot(loc[:, 0], loc[:, 1]) < r_in) & (loc[:, 2] > 0) & (loc[:, 2] < h)
 
@@ -106,9 +106,9 @@ def demonstrate(ep, rng):
     src, _ = ep.body_pose("source_cup")
     tgt, _ = ep.body_pose("target_cup")
     m = ep.model
-    r_out = m.geom_size[m.geom("source_cup_bottom").id][0]
+    r_out = _parts.cylinder_dims(m, "source_cup_bottom")[0]
     h_src = ep.site_pos("source_cup_top")[2] - src[2]
-    rt_out = m.geom_size[m.geom("target_cup_bottom").id][0]
+    rt_out = _parts.cylinder_dims(m, "target_cup_bottom")[0]
     h_tgt = ep.site_pos("target_cup_top")[2] - tgt[2]
     g = (tgt - src)[:2] / np.linalg.norm((tgt - src)[:2])
     # Approach from the side, roughly across the line to the target, tilted down a little: the

@@ -57,7 +57,7 @@ def success(model, data) -> bool:
     f = data.body("fruit").xpos
     p = data.body("plate").xpos
     fr = model.geom_size[model.geom("fruit").id][0]
-    pr = model.geom_size[model.geom("plate").id][0]
+    pr = _parts.cylinder_dims(model, "plate")[0]
     inside = np.hypot(*(f[:2] - p[:2])) < pr - 0.01
     resting = f[2] < p[2] + PLATE_H + 2 * fr + 0.01
     return bool(inside and resting and not _parts.gripper_touches(model, data, "fruit"))

@@ -43,7 +43,7 @@ def build(scene, rng, variant, cfg):
 
 
 def _markers(model, data):
-    r = model.geom_size[model.geom("pie").id][0]
+    r = _parts.cylinder_dims(model, "pie")[0]
     local = _tool.grid_markers(0.8 * r, SPACING)
     c = data.site("pie_top").xpos
     return local + c[:2], c[2]
@@ -67,7 +67,7 @@ def demonstrate(ep, rng):
     h = Human(rng, noise_m=0.004)
     yield from _tool.pick_tool(h, ep, "brush", rng)
     top = ep.site_pos("pie_top")
-    r = ep.model.geom_size[ep.model.geom("pie").id][0]
+    r = _parts.cylinder_dims(ep.model, "pie")[0]
     centre = top[:2] + rng.uniform(-0.004, 0.004, 2)
     turns = float(rng.uniform(3.0, 4.5))
     yield from _tool.spiral_moves(h, ep, rng, "brush", centre, top[2], 0.8 * r, turns, seconds=4.0 + turns)

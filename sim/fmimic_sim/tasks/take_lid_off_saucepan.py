@@ -54,7 +54,7 @@ def build(scene, rng, variant, cfg):
 def success(model, data) -> bool:
     lid = data.body("lid").xpos
     pan = data.body("saucepan").xpos
-    pr = model.geom_size[model.geom("saucepan_bottom").id][0]
+    pr = _parts.cylinder_dims(model, "saucepan_bottom")[0]
     return bool(np.hypot(*(lid[:2] - pan[:2])) > pr + 0.02 and lid[2] < 0.03
                 and not _parts.gripper_touches(model, data, "lid"))
 
