@@ -22,8 +22,6 @@ use fmimic_shared::geometry::{
 };
 use serde::Serialize;
 
-use crate::env;
-
 /// Tasks the demo records by default: grasping, stacking, placing, lifting a lid, pouring.
 pub const DEFAULT_TASKS: &[&str] = &[
     "pick_up_cup",
@@ -77,39 +75,6 @@ fn percentile(values: &[f64], q: f64) -> f64 {
     v.sort_by(f64::total_cmp);
     let rank = (q * (v.len() - 1) as f64).round() as usize;
     v[rank.min(v.len() - 1)]
-}
-
-fn record(task: &str, out: &Path, options: &DemoOptions) -> Result<bool> {
-    let output = env::python_module("fmimic_sim")
-        .args([
-            "record",
-            "--task",
-            task,
-            "--variant",
-            "seen",
-            "--seed",
-            &options.seed.to_string(),
-        ])
-        .args([
-            "--width",
-            &options.width.to_string(),
-            "--height",
-            &options.height.to_string(),
-        ])
-        .args(["--fps", &options.fps.to_string()])
-        .arg("--out")
-        .arg(out)
-        .output()
-        .with_context(|| format!("starting {} (run infra/setup.sh)", env::python().display()))?;
-    // Exit code 2: recorded, but the demonstrator did not reach the goal.
-    match output.status.code() {
-        Some(0) => Ok(true),
-        Some(2) => Ok(false),
-        _ => bail!(
-            "recording {task} failed: {}",
-            String::from_utf8_lossy(&output.stderr).trim()
-        ),
-    }
 }
 
 /// Tracks every movable object of a recording and scores it against the ground truth.
@@ -222,7 +187,16 @@ pub fn run(data_dir: &Path, options: &DemoOptions, json: bool) -> Result<Vec<Tas
             options.fps
         );
         let t0 = Instant::now();
-        let success = record(task, &path, options)?;
+        let request = crate::sim::RecordRequest {
+            task,
+            variant: "seen",
+            seed: options.seed,
+            width: options.width,
+            height: options.height,
+            fps: options.fps,
+            extra: &[],
+        };
+        let success = crate::sim::record(&request, &path)?;
         let record_s = t0.elapsed().as_secs_f64();
         eprint!("{record_s:.1} s; tracking objects … ");
         let t1 = Instant::now();

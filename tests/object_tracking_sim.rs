@@ -7,27 +7,18 @@
 use fmimic::demo::track_objects;
 
 fn record(task: &str, out: &std::path::Path) {
-    let output = fmimic::env::python_module("fmimic_sim")
-        .args([
-            "record",
-            "--task",
-            task,
-            "--variant",
-            "seen",
-            "--seed",
-            "5",
-            "--fps",
-            "5",
-        ])
-        .args(["--width", "320", "--height", "240"])
-        .arg("--out")
-        .arg(out)
-        .output()
-        .expect("start the sim recorder (run infra/setup.sh)");
+    let request = fmimic::sim::RecordRequest {
+        task,
+        variant: "seen",
+        seed: 5,
+        width: 320,
+        height: 240,
+        fps: 5.0,
+        extra: &[],
+    };
     assert!(
-        output.status.success(),
-        "{}",
-        String::from_utf8_lossy(&output.stderr)
+        fmimic::sim::record(&request, out).unwrap(),
+        "{task}: demonstrator failed"
     );
 }
 

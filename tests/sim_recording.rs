@@ -16,28 +16,18 @@ const W: u32 = 64;
 const H: u32 = 48;
 
 fn record(out: &Path, extra: &[&str]) {
-    let output = fmimic::env::python_module("fmimic_sim")
-        .args([
-            "record",
-            "--task",
-            "pick_up_cup",
-            "--variant",
-            "seen",
-            "--seed",
-            "2",
-            "--fps",
-            "5",
-        ])
-        .args(["--width", &W.to_string(), "--height", &H.to_string()])
-        .arg("--out")
-        .arg(out)
-        .args(extra)
-        .output()
-        .expect("start the sim recorder (run infra/setup.sh)");
+    let request = fmimic::sim::RecordRequest {
+        task: "pick_up_cup",
+        variant: "seen",
+        seed: 2,
+        width: W,
+        height: H,
+        fps: 5.0,
+        extra,
+    };
     assert!(
-        output.status.success(),
-        "recorder failed: {}",
-        String::from_utf8_lossy(&output.stderr)
+        fmimic::sim::record(&request, out).unwrap(),
+        "demonstrator failed"
     );
 }
 
