@@ -1,0 +1,575 @@
+//! Video parsing (paper: human-object interaction grounding, "Video parsing"): the demo is cut
+//! at interaction markers, the frames where two entities start or stop touching.
+//!
+//! Per frame, each entity's mask (objects and the gripper or hand) is back-projected into a
+//! cloud and voxel-downsampled. `d = dist(P)` is the minimum point-to-point distance between
+//! two clouds (a k-d tree over one, queried with the other); an entity that is not visible
+//! gives `d = +∞` for that frame. Markers (paper Eq. of video parsing):
+//!
+//! ```text
+//! t_b = { t | d^{t-1} > ε ∧ d^t < ε },   t_e = { t | d^{t-1} < ε ∧ d^t > ε }
+//! ```
+//!
+//! `d = ε` counts as apart. A pair already within ε at the first frame begins there; one still
+//! within ε at the last frame ends there. Each interval `[t_b, t_e]` carries the path length of
+//! the hand over it; intervals whose hand path is below γ are dropped ("segments with hand
+//! motion trajectory lengths below γ are filtered out"). For object–object intervals this is
+//! the hand's motion during that interval, as for hand–object ones: an object moved by the
+//! hand into contact keeps its interval, contact changes while the hand rests do not.
+//!
+//! Pairs: the hand against every object, and every two objects. The table and the background
+//! are ignored by default (everything rests on the table). Object–object contact present from
+//! the first frame is scene layout, not an interaction (objects resting on or in each other,
+//! such as a lid on its pot): by default such intervals are dropped, which is what the paper's
+//! γ filter achieves for its "initial brush-bowl separation"; later contacts of the same pair
+//! are kept.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use fmimic_shared::geometry::{
+    BackProjectionOptions, DepthImage, GeometryError, InstanceMask, KdTree3, PointCloud,
+    back_project_depth, voxel_downsample,
+};
+use nalgebra::Point3;
+use thiserror::Error;
+
+use crate::ingest::{ChannelMap, DemoMetadata, DepthBuffer, Frame, FrameReader, IngestError};
+
+/// Parameters of video parsing; ε and γ carry the paper's defaults (implementation details).
+#[derive(Debug, Clone, PartialEq)]
+pub struct VideoParsingParams {
+    /// Contact threshold ε on `dist()`, metres (paper: 2 cm).
+    pub epsilon_m: f64,
+    /// Minimum hand path length γ of a kept interval, metres (paper: 5 cm).
+    pub gamma_m: f64,
+    /// Voxel edge of the per-entity clouds, metres.
+    pub voxel_size_m: f64,
+    /// An entity with fewer back-projected points counts as not visible (`d = +∞`).
+    pub min_points: usize,
+    /// Mask labels that are not entities of interest.
+    pub ignored_entities: Vec<String>,
+    /// Mask labels of the demonstrator (robot gripper or human hand); exactly one must be in
+    /// the recording.
+    pub hand_entities: Vec<String>,
+    /// Keep object–object intervals that begin at the first frame.
+    pub keep_initial_object_contacts: bool,
+}
+
+impl Default for VideoParsingParams {
+    fn default() -> Self {
+        Self {
+            epsilon_m: 0.02,
+            gamma_m: 0.05,
+            voxel_size_m: 0.005,
+            min_points: 5,
+            ignored_entities: vec!["background".into(), "table".into()],
+            hand_entities: vec!["gripper".into(), "hand".into()],
+            keep_initial_object_contacts: false,
+        }
+    }
+}
+
+/// One interaction: entities `a < b` (names, as the mask labels give them) within ε from
+/// `begin_frame` (t_b) until `end_frame` (t_e, the first frame apart, or the last frame).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ContactInterval {
+    pub a: String,
+    pub b: String,
+    pub begin_frame: u64,
+    pub end_frame: u64,
+    /// Path length of the hand from `begin_frame` to `end_frame`, metres.
+    pub hand_path_m: f64,
+}
+
+#[derive(Debug, Error)]
+pub enum VideoParsingError {
+    #[error(transparent)]
+    Ingest(#[from] IngestError),
+    #[error("{path}: {reason}")]
+    Metadata { path: PathBuf, reason: String },
+    #[error("frame {frame}: {source}")]
+    Geometry {
+        frame: u64,
+        #[source]
+        source: GeometryError,
+    },
+    #[error("frame {frame} has no instance mask")]
+    NoMask { frame: u64 },
+    #[error("frame {frame} does not follow frame {previous}")]
+    FrameOrder { frame: u64, previous: u64 },
+    #[error("mask labels name {found} demonstrators ({names:?}); expected one of {expected:?}")]
+    Demonstrator {
+        found: usize,
+        names: Vec<String>,
+        expected: Vec<String>,
+    },
+    #[error("parameter {name} = {value}: expected {expected}")]
+    InvalidParameter {
+        name: &'static str,
+        value: f64,
+        expected: &'static str,
+    },
+    #[error("the recording has no frames")]
+    NoFrames,
+}
+
+/// Frame ranges `[t_b, t_e]` (sequence indices) where `d < ε`, per the marker equation. A run
+/// in contact at index 0 begins at 0; one in contact at the end ends at the last index.
+pub fn contact_markers(distances_m: &[f64], epsilon_m: f64) -> Vec<(usize, usize)> {
+    let in_contact = |d: f64| d < epsilon_m;
+    let mut intervals = Vec::new();
+    let mut begin = None;
+    for (t, &d) in distances_m.iter().enumerate() {
+        match (begin, in_contact(d)) {
+            // t_b: d^{t-1} > ε ∧ d^t < ε (or already in contact at t = 0).
+            (None, true) => begin = Some(t),
+            // t_e: d^{t-1} < ε ∧ d^t > ε.
+            (Some(t_b), false) => {
+                intervals.push((t_b, t));
+                begin = None;
+            }
+            _ => {}
+        }
+    }
+    if let Some(t_b) = begin {
+        intervals.push((t_b, distances_m.len() - 1));
+    }
+    intervals
+}
+
+/// Length of the polyline through the known positions from index `from` to `to` (inclusive);
+/// unknown positions (`None`) are skipped.
+pub fn path_length(positions: &[Option<Point3<f64>>], from: usize, to: usize) -> f64 {
+    let mut length = 0.0;
+    let mut last: Option<Point3<f64>> = None;
+    for p in positions
+        .iter()
+        .take(to.saturating_add(1))
+        .skip(from)
+        .flatten()
+    {
+        if let Some(q) = last {
+            length += (p - q).norm();
+        }
+        last = Some(*p);
+    }
+    length
+}
+
+/// `dist()`: the minimum point-to-point distance between two clouds, `+∞` if either is empty.
+pub fn cloud_distance(tree_a: Option<&KdTree3>, points_b: &[Point3<f64>]) -> f64 {
+    let Some(tree) = tree_a else {
+        return f64::INFINITY;
+    };
+    points_b
+        .iter()
+        .map(|p| tree.nearest(p).distance_sq)
+        .fold(f64::INFINITY, f64::min)
+        .sqrt()
+}
+
+#[derive(Debug, Clone)]
+struct Pair {
+    /// Indices into the entity list, ordered so that the names are `a < b`.
+    a: usize,
+    b: usize,
+    involves_hand: bool,
+    distances_m: Vec<f64>,
+}
+
+/// Video parsing over a stream of frames: [`VideoParser::push`] each frame, then
+/// [`VideoParser::finish`].
+#[derive(Debug, Clone)]
+pub struct VideoParser {
+    params: VideoParsingParams,
+    /// (mask id, name) of each entity of interest; the hand first.
+    entities: Vec<(u16, String)>,
+    pairs: Vec<Pair>,
+    frame_indices: Vec<u64>,
+    /// Hand position per frame (world frame when the camera pose is known).
+    hand_positions: Vec<Option<Point3<f64>>>,
+}
+
+impl VideoParser {
+    /// Sets up the entities and pairs from the mask labels (id → name).
+    pub fn new(
+        mask_labels: &BTreeMap<u16, String>,
+        params: VideoParsingParams,
+    ) -> Result<Self, VideoParsingError> {
+        let positive = |name, value: f64| {
+            if value.is_finite() && value > 0.0 {
+                Ok(())
+            } else {
+                Err(VideoParsingError::InvalidParameter {
+                    name,
+                    value,
+                    expected: "a finite, positive length in metres",
+                })
+            }
+        };
+        positive("epsilon_m", params.epsilon_m)?;
+        positive("voxel_size_m", params.voxel_size_m)?;
+        if !(params.gamma_m.is_finite() && params.gamma_m >= 0.0) {
+            return Err(VideoParsingError::InvalidParameter {
+                name: "gamma_m",
+                value: params.gamma_m,
+                expected: "a finite, non-negative length in metres",
+            });
+        }
+        let hands: Vec<(u16, String)> = mask_labels
+            .iter()
+            .filter(|(_, name)| params.hand_entities.contains(name))
+            .map(|(&id, name)| (id, name.clone()))
+            .collect();
+        let [hand] = hands.as_slice() else {
+            return Err(VideoParsingError::Demonstrator {
+                found: hands.len(),
+                names: hands.into_iter().map(|(_, n)| n).collect(),
+                expected: params.hand_entities.clone(),
+            });
+        };
+        let mut entities = vec![hand.clone()];
+        entities.extend(
+            mask_labels
+                .iter()
+                .filter(|(_, name)| {
+                    !params.ignored_entities.contains(name) && !params.hand_entities.contains(name)
+                })
+                .map(|(&id, name)| (id, name.clone())),
+        );
+        let mut pairs = Vec::new();
+        for i in 0..entities.len() {
+            for j in i + 1..entities.len() {
+                let (a, b) = if entities[i].1 <= entities[j].1 {
+                    (i, j)
+                } else {
+                    (j, i)
+                };
+                pairs.push(Pair {
+                    a,
+                    b,
+                    involves_hand: i == 0,
+                    distances_m: Vec::new(),
+                });
+            }
+        }
+        Ok(Self {
+            params,
+            entities,
+            pairs,
+            frame_indices: Vec::new(),
+            hand_positions: Vec::new(),
+        })
+    }
+
+    /// The entity names of interest, the hand first.
+    pub fn entity_names(&self) -> impl Iterator<Item = &str> {
+        self.entities.iter().map(|(_, name)| name.as_str())
+    }
+
+    /// `dist()` per frame of every pair `(a, b)` pushed so far (`+∞`: one is not visible).
+    pub fn pair_distances(&self) -> impl Iterator<Item = (&str, &str, &[f64])> {
+        self.pairs.iter().map(|p| {
+            (
+                self.entities[p.a].1.as_str(),
+                self.entities[p.b].1.as_str(),
+                p.distances_m.as_slice(),
+            )
+        })
+    }
+
+    /// Adds one frame: back-projects every entity and records the pair distances and the hand
+    /// position.
+    pub fn push(&mut self, frame: &Frame) -> Result<(), VideoParsingError> {
+        if let Some(&previous) = self.frame_indices.last()
+            && frame.index <= previous
+        {
+            return Err(VideoParsingError::FrameOrder {
+                frame: frame.index,
+                previous,
+            });
+        }
+        let geometry = |source| VideoParsingError::Geometry {
+            frame: frame.index,
+            source,
+        };
+        let mask = frame
+            .mask
+            .as_deref()
+            .ok_or(VideoParsingError::NoMask { frame: frame.index })?;
+        let depth = match &frame.depth {
+            DepthBuffer::Millimetres(d) => DepthImage::Millimetres(d),
+            DepthBuffer::Metres(d) => DepthImage::Metres(d),
+        };
+        let mut clouds = Vec::with_capacity(self.entities.len());
+        for (mask_id, _) in &self.entities {
+            let options = BackProjectionOptions {
+                stride: 1,
+                mask: Some(InstanceMask {
+                    labels: mask,
+                    label: *mask_id,
+                }),
+            };
+            let points = back_project_depth(&frame.intrinsics, depth, &options)
+                .map_err(geometry)?
+                .points_in_camera;
+            let cloud = if points.len() < self.params.min_points {
+                PointCloud::default()
+            } else {
+                voxel_downsample(&PointCloud::new(points), self.params.voxel_size_m)
+                    .map_err(geometry)?
+            };
+            clouds.push(cloud);
+        }
+        let trees = clouds
+            .iter()
+            .map(|c| (!c.is_empty()).then(|| KdTree3::new(&c.points)).transpose())
+            .collect::<Result<Vec<_>, _>>()
+            .map_err(geometry)?;
+        for pair in &mut self.pairs {
+            // Query the smaller cloud against the larger one's tree.
+            let (tree, query) = if clouds[pair.a].len() >= clouds[pair.b].len() {
+                (pair.a, pair.b)
+            } else {
+                (pair.b, pair.a)
+            };
+            pair.distances_m
+                .push(cloud_distance(trees[tree].as_ref(), &clouds[query].points));
+        }
+        // Hand position: the recorded gripper pose, else the grasp point between thumb and
+        // index tips, else the centroid of the hand's cloud.
+        let hand_in_camera = frame
+            .camera_from_gripper
+            .map(|camera_from_gripper| Point3::from(camera_from_gripper.translation.vector))
+            .or_else(|| {
+                let keypoints = frame.hand_keypoints_in_camera.as_ref()?;
+                let (thumb, index) = (keypoints.get(4)?, keypoints.get(8)?);
+                Some(nalgebra::center(thumb, index))
+            })
+            .or_else(|| clouds[0].centroid());
+        let hand = hand_in_camera.map(|p| match &frame.world_from_camera {
+            Some(world_from_camera) => world_from_camera * p,
+            None => p,
+        });
+        self.hand_positions.push(hand);
+        self.frame_indices.push(frame.index);
+        Ok(())
+    }
+
+    /// The kept contact intervals, sorted by begin frame (then end, then names).
+    pub fn finish(self) -> Result<Vec<ContactInterval>, VideoParsingError> {
+        if self.frame_indices.is_empty() {
+            return Err(VideoParsingError::NoFrames);
+        }
+        let mut intervals = Vec::new();
+        for pair in &self.pairs {
+            for (t_b, t_e) in contact_markers(&pair.distances_m, self.params.epsilon_m) {
+                if !pair.involves_hand && t_b == 0 && !self.params.keep_initial_object_contacts {
+                    continue;
+                }
+                let hand_path_m = path_length(&self.hand_positions, t_b, t_e);
+                if hand_path_m < self.params.gamma_m {
+                    continue;
+                }
+                intervals.push(ContactInterval {
+                    a: self.entities[pair.a].1.clone(),
+                    b: self.entities[pair.b].1.clone(),
+                    begin_frame: self.frame_indices[t_b],
+                    end_frame: self.frame_indices[t_e],
+                    hand_path_m,
+                });
+            }
+        }
+        intervals.sort_by(|x, y| {
+            (x.begin_frame, x.end_frame, &x.a, &x.b).cmp(&(y.begin_frame, y.end_frame, &y.a, &y.b))
+        });
+        Ok(intervals)
+    }
+}
+
+/// Parses a recorded demo (never reads the ground truth).
+pub fn parse_video(
+    path: &Path,
+    params: VideoParsingParams,
+) -> Result<Vec<ContactInterval>, VideoParsingError> {
+    let metadata_error = |reason: String| VideoParsingError::Metadata {
+        path: path.to_owned(),
+        reason,
+    };
+    let entries = crate::ingest::read_metadata(path, "fmimic")?
+        .ok_or_else(|| metadata_error("no fmimic metadata record".into()))?;
+    let metadata = DemoMetadata::from_entries(&entries).map_err(metadata_error)?;
+    let mut parser = VideoParser::new(&metadata.mask_labels, params)?;
+    for frame in FrameReader::open(path, ChannelMap::default(), false)? {
+        parser.push(&frame?)?;
+    }
+    parser.finish()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use approx::assert_relative_eq;
+
+    const EPS: f64 = 0.02;
+
+    #[test]
+    fn markers_of_one_contact() {
+        let d = [0.10, 0.05, 0.01, 0.0, 0.0, 0.015, 0.03, 0.2];
+        assert_eq!(contact_markers(&d, EPS), vec![(2, 6)]);
+    }
+
+    #[test]
+    fn markers_at_the_ends_of_the_sequence() {
+        // In contact from frame 0 and still at the last frame.
+        let d = [0.0, 0.0, 0.05, 0.05, 0.01, 0.0];
+        assert_eq!(contact_markers(&d, EPS), vec![(0, 2), (4, 5)]);
+        assert_eq!(contact_markers(&[0.0; 4], EPS), vec![(0, 3)]);
+        assert!(contact_markers(&[], EPS).is_empty());
+        assert!(contact_markers(&[0.5; 3], EPS).is_empty());
+    }
+
+    #[test]
+    fn threshold_and_invisible_frames_count_as_apart() {
+        // d = ε is not contact; +∞ (entity not visible) ends a contact.
+        let d = [0.05, EPS, 0.0, f64::INFINITY, 0.0, 0.0, EPS];
+        assert_eq!(contact_markers(&d, EPS), vec![(2, 3), (4, 6)]);
+    }
+
+    #[test]
+    fn several_contacts_in_sequence() {
+        let d: Vec<f64> = (0..30)
+            .map(|t| {
+                if (5..10).contains(&t) || (20..25).contains(&t) {
+                    0.0
+                } else {
+                    0.1
+                }
+            })
+            .collect();
+        assert_eq!(contact_markers(&d, EPS), vec![(5, 10), (20, 25)]);
+    }
+
+    #[test]
+    fn path_length_skips_unknown_positions() {
+        let p = |x: f64| Some(Point3::new(x, 0.0, 0.0));
+        let positions = [p(0.0), p(0.1), None, p(0.4), p(0.4), p(1.0)];
+        assert_relative_eq!(path_length(&positions, 0, 5), 1.0);
+        assert_relative_eq!(path_length(&positions, 1, 3), 0.3);
+        assert_relative_eq!(path_length(&positions, 3, 4), 0.0);
+        assert_relative_eq!(path_length(&positions, 4, 99), 0.6);
+    }
+
+    #[test]
+    fn cloud_distance_is_the_closest_pair() {
+        let a = [Point3::new(0.0, 0.0, 0.0), Point3::new(1.0, 0.0, 0.0)];
+        let b = [Point3::new(1.0, 0.3, 0.0), Point3::new(5.0, 0.0, 0.0)];
+        let tree = KdTree3::new(&a).unwrap();
+        assert_relative_eq!(cloud_distance(Some(&tree), &b), 0.3, epsilon = 1e-12);
+        assert_eq!(cloud_distance(None, &b), f64::INFINITY);
+        assert_eq!(cloud_distance(Some(&tree), &[]), f64::INFINITY);
+    }
+
+    fn labels() -> BTreeMap<u16, String> {
+        [(0, "background"), (1, "table"), (2, "cup"), (3, "gripper")]
+            .into_iter()
+            .map(|(id, n)| (id, n.to_owned()))
+            .collect()
+    }
+
+    #[test]
+    fn entities_skip_ignored_labels() {
+        let parser = VideoParser::new(&labels(), VideoParsingParams::default()).unwrap();
+        assert_eq!(
+            parser.entity_names().collect::<Vec<_>>(),
+            ["gripper", "cup"]
+        );
+        let params = VideoParsingParams {
+            ignored_entities: vec!["background".into()],
+            ..VideoParsingParams::default()
+        };
+        let parser = VideoParser::new(&labels(), params).unwrap();
+        assert_eq!(
+            parser.entity_names().collect::<Vec<_>>(),
+            ["gripper", "table", "cup"]
+        );
+    }
+
+    #[test]
+    fn bad_labels_and_parameters_are_errors() {
+        let mut no_hand = labels();
+        no_hand.remove(&3);
+        assert!(matches!(
+            VideoParser::new(&no_hand, VideoParsingParams::default()),
+            Err(VideoParsingError::Demonstrator { found: 0, .. })
+        ));
+        let mut two_hands = labels();
+        two_hands.insert(4, "hand".into());
+        assert!(matches!(
+            VideoParser::new(&two_hands, VideoParsingParams::default()),
+            Err(VideoParsingError::Demonstrator { found: 2, .. })
+        ));
+        let params = VideoParsingParams {
+            epsilon_m: -1.0,
+            ..VideoParsingParams::default()
+        };
+        assert!(matches!(
+            VideoParser::new(&labels(), params),
+            Err(VideoParsingError::InvalidParameter {
+                name: "epsilon_m",
+                ..
+            })
+        ));
+        let parser = VideoParser::new(&labels(), VideoParsingParams::default()).unwrap();
+        assert!(matches!(parser.finish(), Err(VideoParsingError::NoFrames)));
+    }
+
+    /// Synthetic pairs and hand track: the γ filter and the initial object–object rule.
+    #[test]
+    fn intervals_are_filtered_by_hand_path_and_initial_contact() {
+        let mut labels = labels();
+        labels.insert(4, "plate".into());
+        let mut parser = VideoParser::new(&labels, VideoParsingParams::default()).unwrap();
+        let n = 20;
+        parser.frame_indices = (0..n as u64).collect();
+        // The hand moves 1 cm a frame during frames 0..10, then rests.
+        parser.hand_positions = (0..n)
+            .map(|t| Some(Point3::new(0.01 * (t.min(10) as f64), 0.0, 0.0)))
+            .collect();
+        for pair in &mut parser.pairs {
+            let names = (
+                parser.entities[pair.a].1.as_str(),
+                parser.entities[pair.b].1.as_str(),
+            );
+            pair.distances_m = (0..n)
+                .map(|t| {
+                    let touching = match names {
+                        // Grasp while moving: 2..9, 7 cm of hand path: kept.
+                        ("cup", "gripper") => (2..9).contains(&t),
+                        // In contact from frame 0 (layout) and later while resting (12..15,
+                        // no hand motion): both dropped.
+                        ("cup", "plate") => t < 4 || (12..15).contains(&t),
+                        // Touches the hand for 3 frames (3 cm): dropped.
+                        ("gripper", "plate") => (5..8).contains(&t),
+                        _ => false,
+                    };
+                    if touching { 0.0 } else { 0.1 }
+                })
+                .collect();
+        }
+        let intervals = parser.finish().unwrap();
+        assert_eq!(intervals.len(), 1, "{intervals:?}");
+        let grasp = &intervals[0];
+        assert_eq!(
+            (
+                grasp.a.as_str(),
+                grasp.b.as_str(),
+                grasp.begin_frame,
+                grasp.end_frame
+            ),
+            ("cup", "gripper", 2, 9)
+        );
+        assert_relative_eq!(grasp.hand_path_m, 0.07, epsilon = 1e-12);
+    }
+}
