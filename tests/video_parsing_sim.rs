@@ -1,7 +1,8 @@
 //! Video parsing on sim recordings, checked against the recordings' ground-truth contacts
 //! (`/gt/contacts`): every hand–object and object–object interaction the sim reports must be
-//! found, ends within ±3 frames, begins within the lead that ε allows (see the constants), and
-//! nothing else but re-contacts right after a release.
+//! found, with boundaries within the tolerances below (robot demos: ends within ±3 frames,
+//! begins within the lead that ε allows), and nothing else but re-contacts right after a
+//! release.
 //!
 //! Ground truth is physical contact (distance 0); ours is `dist() < ε = 2 cm`, so our t_b may
 //! lead and our t_e lag by a frame or two.
@@ -13,17 +14,31 @@ use std::path::Path;
 use fmimic_cloud::grounding::{ContactInterval, VideoParsingParams, parse_video};
 use fmimic_cloud::ingest::{McapEvent, McapStream};
 
-/// Our t_e against the ground truth's end, frames (measured: 0 to +2 at 10 fps).
-const END_TOLERANCE_FRAMES: i64 = 3;
-/// Our t_b may lead the ground truth's begin by this many frames (measured: 3 to 5 at 10 fps).
-/// The scripted grasp lowers the open fingers around the object and then closes them: `dist()`
-/// is 3–17 mm for about half a second before the fingers touch, so the 2 cm threshold fires
-/// early; no threshold on the visible surfaces can tell 3 mm from contact at this resolution.
-const BEGIN_LEAD_FRAMES: i64 = 6;
-/// … and lag it by at most this many (measured: never).
-const BEGIN_LAG_FRAMES: i64 = 3;
+/// How far our boundaries may be from the ground truth's, frames.
+#[derive(Debug, Clone, Copy)]
+struct Tolerance {
+    /// Our t_b may lead the ground truth's begin by this many frames … The scripted grasp
+    /// lowers the open fingers around the object and then closes them: `dist()` is 3–17 mm for
+    /// about half a second before they touch, so the 2 cm threshold fires early; no threshold
+    /// on the visible surfaces can tell 3 mm from contact at this resolution.
+    begin_lead: i64,
+    /// … and lag it by at most this many.
+    begin_lag: i64,
+    /// Our t_e against the ground truth's end, either way.
+    end: i64,
+}
 
-fn record(task: &str, out: &Path) {
+/// Robot demos; measured at 10 fps: t_b leads 3–5 frames, t_e lags 0–2.
+const ROBOT: Tolerance = Tolerance {
+    begin_lead: 6,
+    begin_lag: 3,
+    end: 3,
+};
+/// Hand demos: the hand's cloud (palm and fingers around the grasp) stays within ε of the
+/// object longer after release; measured: t_b leads 5 frames, t_e lags 4.
+const HAND: Tolerance = Tolerance { end: 5, ..ROBOT };
+
+fn record(task: &str, extra_args: &[&str], out: &Path) {
     let output = fmimic::env::python_module("fmimic_sim")
         .args([
             "record",
@@ -37,6 +52,7 @@ fn record(task: &str, out: &Path) {
             "10",
         ])
         .args(["--width", "320", "--height", "240"])
+        .args(extra_args)
         .arg("--out")
         .arg(out)
         .output()
@@ -48,8 +64,9 @@ fn record(task: &str, out: &Path) {
     );
 }
 
-/// Ground-truth contact intervals `(a, b, begin, end)` from the `/gt/contacts` events.
-fn gt_contacts(path: &Path) -> Vec<(String, String, u64, u64)> {
+/// Ground-truth contact intervals `(a, b, begin, end)` from the `/gt/contacts` events. The sim
+/// names the demonstrator `gripper` there, also in hand demos; it is renamed to `demonstrator`.
+fn gt_contacts(path: &Path, demonstrator: &str) -> Vec<(String, String, u64, u64)> {
     let mut stream = McapStream::open(path).unwrap();
     let mut open = std::collections::BTreeMap::new();
     let mut intervals = Vec::new();
@@ -62,7 +79,15 @@ fn gt_contacts(path: &Path) -> Vec<(String, String, u64, u64)> {
         }
         let v: serde_json::Value = serde_json::from_slice(&data).unwrap();
         let text = |k: &str| v[k].as_str().unwrap().to_owned();
-        let (a, b) = (text("a"), text("b"));
+        let rename = |n: String| {
+            if n == "gripper" {
+                demonstrator.to_owned()
+            } else {
+                n
+            }
+        };
+        let (a, b) = (rename(text("a")), rename(text("b")));
+        let (a, b) = if a <= b { (a, b) } else { (b, a) };
         let frame = v["frame_index"].as_u64().unwrap();
         match v["event"].as_str().unwrap() {
             "begin" => {
@@ -106,9 +131,14 @@ struct Expected {
 /// Matches each expected contact to one of ours and returns the (t_b, t_e) errors in frames.
 ///
 /// Every expected contact must be found. An interval of ours that matches none is allowed only
-/// as a re-contact of a matched pair starting within `END_TOLERANCE_FRAMES` of its end: the
+/// as a re-contact of a matched pair starting within the end tolerance of its end: the
 /// opening fingers hover around ε as they leave the object (measured: one, in stack_block).
-fn compare(task: &str, ours: &[ContactInterval], expected: &[Expected]) -> Vec<(i64, i64)> {
+fn compare(
+    task: &str,
+    ours: &[ContactInterval],
+    expected: &[Expected],
+    tolerance: Tolerance,
+) -> Vec<(i64, i64)> {
     let mut errors = Vec::new();
     let mut matched = vec![false; ours.len()];
     for e in expected {
@@ -127,8 +157,8 @@ fn compare(task: &str, ours: &[ContactInterval], expected: &[Expected]) -> Vec<(
             e.a, e.b, found.begin_frame, found.end_frame, e.begin, e.end, found.hand_path_m
         );
         assert!(
-            (-BEGIN_LEAD_FRAMES..=BEGIN_LAG_FRAMES).contains(&db)
-                && de.abs() <= END_TOLERANCE_FRAMES,
+            (-tolerance.begin_lead..=tolerance.begin_lag).contains(&db)
+                && de.abs() <= tolerance.end,
             "{task}: {found:?} vs {e:?}"
         );
         errors.push((db, de));
@@ -139,7 +169,7 @@ fn compare(task: &str, ours: &[ContactInterval], expected: &[Expected]) -> Vec<(
             *m && o.a == extra.a
                 && o.b == extra.b
                 && o.end_frame <= extra.begin_frame
-                && extra.begin_frame as i64 - o.end_frame as i64 <= END_TOLERANCE_FRAMES
+                && extra.begin_frame as i64 - o.end_frame as i64 <= tolerance.end
         });
         assert!(
             recontact,
@@ -151,29 +181,45 @@ fn compare(task: &str, ours: &[ContactInterval], expected: &[Expected]) -> Vec<(
 
 #[test]
 fn contact_intervals_match_ground_truth_contacts() {
-    let tasks = ["pick_up_cup", "stack_block", "put_fruit_on_plate"];
+    // (task, recorder flags, demonstrator's mask label): robot demos with a static camera, and
+    // one hand demo seen by a moving camera.
+    let demos: [(&str, &[&str], &str, Tolerance); 4] = [
+        ("pick_up_cup", &[], "gripper", ROBOT),
+        ("stack_block", &[], "gripper", ROBOT),
+        ("put_fruit_on_plate", &[], "gripper", ROBOT),
+        (
+            "put_fruit_on_plate",
+            &["--hand", "--moving-camera"],
+            "hand",
+            HAND,
+        ),
+    ];
     let dir = std::env::temp_dir();
-    let paths: Vec<_> = tasks
+    let paths: Vec<_> = demos
         .iter()
-        .map(|task| dir.join(format!("fmimic-vp-{}-{task}.mcap", std::process::id())))
+        .map(|(task, _, hand, _)| {
+            dir.join(format!(
+                "fmimic-vp-{}-{task}-{hand}.mcap",
+                std::process::id()
+            ))
+        })
         .collect();
     std::thread::scope(|s| {
-        for (task, path) in tasks.iter().zip(&paths) {
-            s.spawn(move || record(task, path));
+        for ((task, flags, _, _), path) in demos.iter().zip(&paths) {
+            s.spawn(move || record(task, flags, path));
         }
     });
     let params = VideoParsingParams::default();
     let mut errors = Vec::new();
-    for (task, path) in tasks.iter().zip(&paths) {
+    for ((task, _, hand, tolerance), path) in demos.iter().zip(&paths) {
         let ours = parse_video(path, params.clone()).unwrap();
-        let expected = expected(&gt_contacts(path), &params);
+        let expected = expected(&gt_contacts(path, hand), &params);
         assert!(
-            expected
-                .iter()
-                .any(|e| e.a == "gripper" || e.b == "gripper"),
+            expected.iter().any(|e| e.a == *hand || e.b == *hand),
             "{task}: no grasp in the ground truth"
         );
-        errors.extend(compare(task, &ours, &expected));
+        let label = format!("{task} ({hand})");
+        errors.extend(compare(&label, &ours, &expected, *tolerance));
         std::fs::remove_file(path).ok();
     }
     let max_abs = |f: fn(&(i64, i64)) -> i64| errors.iter().map(|e| f(e).abs()).max();

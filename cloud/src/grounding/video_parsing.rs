@@ -572,4 +572,79 @@ mod tests {
         );
         assert_relative_eq!(grasp.hand_path_m, 0.07, epsilon = 1e-12);
     }
+
+    /// A 4×2 image at 1 m depth (pixels 1 cm apart): the gripper at pixel (0, 0), the cup at
+    /// `cup_u` of row 0 (or absent), the gripper pose at `x_m`.
+    fn frame(index: u64, cup_u: Option<usize>, x_m: f64) -> Frame {
+        let mut mask = vec![0u16; 8];
+        mask[0] = 3;
+        if let Some(u) = cup_u {
+            mask[u] = 2;
+        }
+        Frame {
+            index,
+            log_time_ns: index * 100_000_000,
+            intrinsics: fmimic_shared::geometry::PinholeIntrinsics::new(
+                100.0, 100.0, 1.5, 0.5, 4, 2,
+            )
+            .unwrap(),
+            depth: DepthBuffer::Millimetres(vec![1000; 8]),
+            mask: Some(mask),
+            world_from_camera: None,
+            camera_from_gripper: Some(nalgebra::Isometry3::translation(x_m, 0.0, 0.0)),
+            gripper_width_m: None,
+            hand_keypoints_in_camera: None,
+            gt_camera_from_object: BTreeMap::new(),
+            gt_camera_from_gripper: None,
+        }
+    }
+
+    #[test]
+    fn frames_give_distances_and_intervals() {
+        let params = VideoParsingParams {
+            min_points: 1,
+            ..VideoParsingParams::default()
+        };
+        let mut parser = VideoParser::new(&labels(), params).unwrap();
+        // Apart (3 cm), touching (1 cm) while the gripper moves 3 cm a frame, then the cup is
+        // not visible.
+        let cups = [Some(3), Some(1), Some(1), Some(1), None, Some(3)];
+        for (t, cup) in cups.into_iter().enumerate() {
+            parser.push(&frame(t as u64, cup, 0.03 * t as f64)).unwrap();
+        }
+        let (a, b, d) = parser.pair_distances().next().unwrap();
+        assert_eq!((a, b), ("cup", "gripper"));
+        for (got, want) in d.iter().zip([0.03, 0.01, 0.01, 0.01, f64::INFINITY, 0.03]) {
+            assert_relative_eq!(*got, want, epsilon = 1e-9);
+        }
+        let intervals = parser.finish().unwrap();
+        assert_eq!(intervals.len(), 1);
+        assert_eq!((intervals[0].begin_frame, intervals[0].end_frame), (1, 4));
+        assert_relative_eq!(intervals[0].hand_path_m, 0.09, epsilon = 1e-9);
+    }
+
+    #[test]
+    fn bad_frames_are_errors() {
+        let mut parser = VideoParser::new(&labels(), VideoParsingParams::default()).unwrap();
+        let mut no_mask = frame(0, Some(3), 0.0);
+        no_mask.mask = None;
+        assert!(matches!(
+            parser.push(&no_mask),
+            Err(VideoParsingError::NoMask { frame: 0 })
+        ));
+        let mut short_mask = frame(0, Some(3), 0.0);
+        short_mask.mask = Some(vec![3; 5]);
+        assert!(matches!(
+            parser.push(&short_mask),
+            Err(VideoParsingError::Geometry { frame: 0, .. })
+        ));
+        parser.push(&frame(5, Some(3), 0.0)).unwrap();
+        assert!(matches!(
+            parser.push(&frame(5, Some(3), 0.0)),
+            Err(VideoParsingError::FrameOrder {
+                frame: 5,
+                previous: 5
+            })
+        ));
+    }
 }
