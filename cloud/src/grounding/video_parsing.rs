@@ -15,7 +15,13 @@
 //! the hand over it; intervals whose hand path is below γ are dropped ("segments with hand
 //! motion trajectory lengths below γ are filtered out"). For object–object intervals this is
 //! the hand's motion during that interval, as for hand–object ones: an object moved by the
-//! hand into contact keeps its interval, contact changes while the hand rests do not.
+//! hand into contact keeps its interval, contact changes while the hand rests do not. The
+//! hand's position is the recorded gripper pose, else the midpoint of the thumb and index tips
+//! (hand demos), else the centroid of its cloud; in the world frame when the camera pose is
+//! known, so a moving camera adds no path.
+//!
+//! As in the paper, the threshold has no hysteresis: a distance hovering around ε (fingers
+//! opening next to an object) can give a short re-contact right after a release.
 //!
 //! Pairs: the hand against every object, and every two objects. The table and the background
 //! are ignored by default (everything rests on the table). Object–object contact present from
