@@ -6,6 +6,7 @@
 pub mod interaction_estimation;
 pub mod object_model;
 pub mod object_pose_tracking;
+pub mod subtask_recognition;
 pub mod video_parsing;
 
 pub use interaction_estimation::{
@@ -13,6 +14,7 @@ pub use interaction_estimation::{
 };
 pub use object_model::ObjectModel;
 pub use object_pose_tracking::{ObjectTracker, PoseError, PoseEstimate, TrackerParams, pose_error};
+pub use subtask_recognition::{SubtaskLabel, recognize_subtasks};
 pub use video_parsing::{
     ContactInterval, VideoParser, VideoParsingError, VideoParsingParams, contact_markers,
     parse_video,
