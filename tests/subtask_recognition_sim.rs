@@ -6,9 +6,12 @@
 use fmimic_cloud::grounding::{VideoParsingParams, parse_video, recognize_subtasks};
 use fmimic_shared::model::Phase;
 
+/// (phase, master, slave) of one expected segment.
+type Expected = (Phase, &'static str, &'static str);
+
 #[test]
 fn segments_of_sim_demos_have_the_right_phase_master_and_slave() {
-    let cases: [(&str, &str, &[(Phase, &str, &str)]); 3] = [
+    let cases: [(&str, &str, &[Expected]); 3] = [
         (
             "pick_up_cup",
             "pick up the cup",

@@ -61,8 +61,7 @@ pub fn recognize_subtasks(
             .map(str::to_owned)
             .collect();
         let name = name.to_lowercase();
-        words.iter().any(|w| *w == name)
-            || name.split('_').all(|part| words.iter().any(|w| w == part))
+        words.contains(&name) || name.split('_').all(|part| words.iter().any(|w| w == part))
     };
     let mut labels = Vec::new();
     for interval in intervals {
