@@ -51,6 +51,17 @@ enum Command {
         #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
         args: Vec<String>,
     },
+    /// Ground a demo recording: segments with phase, master / slave, gripper and object tracks.
+    /// Stored as JSON in the data directory (grounded/<name>.json).
+    Ground {
+        demo: PathBuf,
+        /// The task instruction T_t (default: the recording's own).
+        #[arg(long)]
+        task: Option<String>,
+        /// Print the grounded demo as JSON instead of a summary.
+        #[arg(long)]
+        json: bool,
+    },
     /// What a recording (MCAP) holds: channels, schemas, message counts, metadata.
     Inspect {
         file: PathBuf,
@@ -141,6 +152,58 @@ fn run(cli: Cli) -> Result<ExitCode> {
             })
         }
         Command::Msg { command } => msg(command),
+        Command::Ground { demo, task, json } => {
+            let params = fmimic_cloud::grounding::GroundingParams::default();
+            let (grounded, timings) =
+                fmimic_cloud::grounding::ground(&demo, task.as_deref(), &params)?;
+            let dir = data_dir.join("grounded");
+            std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+            let stem = demo
+                .file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_else(|| "demo".into());
+            let out = dir.join(format!("{stem}.json"));
+            let text = serde_json::to_string_pretty(&grounded)?;
+            std::fs::write(&out, &text).with_context(|| format!("writing {}", out.display()))?;
+            if json {
+                println!("{text}");
+                return Ok(ExitCode::SUCCESS);
+            }
+            println!(
+                "{}: {} frames, task {:?}",
+                demo.display(),
+                grounded.frames,
+                grounded.task_text.as_deref().unwrap_or("-")
+            );
+            println!(
+                "{:>3} {:<13} {:>5} {:>5} {:<12} {:<12} {:>5} {:>6} {:>6}  text",
+                "#", "phase", "t_b", "t_e", "master", "slave", "ξ_G", "ξ_O m", "ξ_O s"
+            );
+            for seg in &grounded.segments {
+                println!(
+                    "{:>3} {:<13} {:>5} {:>5} {:<12} {:<12} {:>5} {:>6} {:>6}  {}",
+                    seg.index,
+                    format!("{:?}", seg.phase).to_lowercase(),
+                    seg.begin_frame,
+                    seg.end_frame,
+                    seg.master,
+                    seg.slave,
+                    seg.gripper_in_camera.len(),
+                    seg.master_in_camera.len(),
+                    seg.slave_in_camera.len(),
+                    seg.text
+                );
+            }
+            println!(
+                "timing: video parsing {:.2} s, subtask recognition {:.3} s, interaction estimation {:.2} s, total {:.2} s",
+                timings.video_parsing,
+                timings.subtask_recognition,
+                timings.interaction_estimation,
+                timings.total
+            );
+            println!("stored {}", out.display());
+            Ok(ExitCode::SUCCESS)
+        }
         Command::Inspect { file, json } => {
             let summary = fmimic_cloud::ingest::summarize(&file)?;
             if json {

@@ -3,12 +3,14 @@
 //! the gripper pose track (from hand keypoints or a gripper channel) and object pose tracks
 //! against object models from the recording.
 
+pub mod ground;
 pub mod interaction_estimation;
 pub mod object_model;
 pub mod object_pose_tracking;
 pub mod subtask_recognition;
 pub mod video_parsing;
 
+pub use ground::{GroundingError, GroundingParams, GroundingTimings, ground};
 pub use interaction_estimation::{
     GripperSource, HandPoseError, gripper_in_camera, gripper_pose_from_hand,
 };

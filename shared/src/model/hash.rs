@@ -14,6 +14,11 @@ pub struct ContentHash(String);
 impl ContentHash {
     const PREFIX: &'static str = "blake3:";
 
+    /// The hash of a finished streaming BLAKE3 hasher (large files).
+    pub fn from_blake3(hash: blake3::Hash) -> Self {
+        Self(format!("{}{}", Self::PREFIX, hash.to_hex()))
+    }
+
     pub fn of_bytes(bytes: &[u8]) -> Self {
         Self(format!("{}{}", Self::PREFIX, blake3::hash(bytes).to_hex()))
     }

@@ -4,6 +4,7 @@
 //! `nalgebra::Isometry3<f64>`, readable in JSON and packed little-endian bytes in CBOR.
 
 mod constraints;
+mod grounded;
 mod hash;
 mod keypoints;
 mod object;
@@ -15,6 +16,7 @@ mod segment;
 mod skill;
 
 pub use constraints::{GraspRegion, ProgramLanguage, SemanticConstraint, SkillProgram};
+pub use grounded::GroundedDemo;
 pub use hash::ContentHash;
 pub use keypoints::{Interaction, KeypointFrame, TimedPose, Waypoint};
 pub use object::{MAX_MESH_VERTICES, ObjectMesh, ObjectProperties};

@@ -187,3 +187,25 @@ mod tests {
         assert!(!pose_is_finite(&p));
     }
 }
+
+/// `#[serde(with = "pose::option")]` for an `Option<Isometry3<f64>>`.
+pub mod option {
+    use super::*;
+
+    #[derive(Serialize, Deserialize)]
+    #[serde(transparent)]
+    struct Wrapped(#[serde(with = "super")] Isometry3<f64>);
+
+    pub fn serialize<S: Serializer>(
+        pose: &Option<Isometry3<f64>>,
+        s: S,
+    ) -> Result<S::Ok, S::Error> {
+        pose.map(Wrapped).serialize(s)
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(
+        d: D,
+    ) -> Result<Option<Isometry3<f64>>, D::Error> {
+        Ok(Option::<Wrapped>::deserialize(d)?.map(|w| w.0))
+    }
+}

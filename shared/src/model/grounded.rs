@@ -1,0 +1,51 @@
+//! The result of grounding one demo: its segments τ_i with ξ_G and ξ_O of master and slave.
+
+use nalgebra::Isometry3;
+use serde::{Deserialize, Serialize};
+
+use super::{ContentHash, Segment, pose};
+use crate::validate::{self as v, Validate, ValidationError};
+
+/// One grounded demo recording.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GroundedDemo {
+    pub schema_version: u32,
+    /// BLAKE3 of the recording file.
+    pub source: ContentHash,
+    /// T_t, from the user, the recording's metadata, or task recognition.
+    pub task_text: Option<String>,
+    pub fps: f64,
+    pub frames: u64,
+    /// The camera's pose in the world at the first frame, when the recording gives it; tracks
+    /// are in the camera frame (`*_in_camera`), `world_from_camera` takes them to the world.
+    #[serde(with = "pose::option")]
+    pub world_from_camera: Option<Isometry3<f64>>,
+    pub segments: Vec<Segment>,
+}
+
+impl Validate for GroundedDemo {
+    fn validate(&self) -> Result<(), ValidationError> {
+        v::version("GroundedDemo", self.schema_version)?;
+        self.source.validate()?;
+        if let Some(t) = &self.task_text {
+            v::text("task_text", t, v::MAX_TEXT_BYTES)?;
+        }
+        v::in_range("fps", self.fps, 0.0, 10_000.0)?;
+        if let Some(p) = &self.world_from_camera {
+            v::pose("world_from_camera", p)?;
+        }
+        v::each("segments", &self.segments, 10_000)?;
+        if let Some(s) = self
+            .segments
+            .iter()
+            .find(|s| u64::from(s.end_frame) >= self.frames.max(1))
+        {
+            return Err(ValidationError::Invalid {
+                field: format!("segments[{}].end_frame", s.index),
+                reason: format!("{} past the demo's {} frames", s.end_frame, self.frames),
+            });
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,70 @@
+//! `ground` on a sim demo: segments with the right phases and roles, tracks over each segment,
+//! a record that validates and survives JSON; broken recordings give errors, not panics.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use fmimic_cloud::grounding::{GroundingParams, ground};
+use fmimic_shared::model::{GroundedDemo, Phase};
+use fmimic_shared::validate::Validate;
+
+#[test]
+fn grounds_a_pick_and_place_demo() {
+    let path = std::env::temp_dir().join(format!("fmimic-ground-{}.mcap", std::process::id()));
+    let request = fmimic::sim::RecordRequest {
+        task: "put_fruit_on_plate",
+        variant: "seen",
+        seed: 3,
+        width: 320,
+        height: 240,
+        fps: 10.0,
+        extra: &[],
+    };
+    assert!(fmimic::sim::record(&request, &path).unwrap());
+    let (demo, timings) = ground(&path, None, &GroundingParams::default()).unwrap();
+    assert_eq!(
+        demo.task_text.as_deref(),
+        Some("put the fruit on the plate")
+    );
+    let roles: Vec<_> = demo
+        .segments
+        .iter()
+        .map(|s| (s.phase, s.master.as_str(), s.slave.as_str()))
+        .collect();
+    assert_eq!(
+        roles,
+        [
+            (Phase::Grasp, "fruit", "gripper"),
+            (Phase::Manipulation, "fruit", "plate")
+        ]
+    );
+    for s in &demo.segments {
+        let span = (s.end_frame - s.begin_frame + 1) as usize;
+        // A robot demo has the gripper pose in every frame; the fruit is tracked through each
+        // segment (a few frames may be occluded by the fingers).
+        assert_eq!(s.gripper_in_camera.len(), span, "segment {}", s.index);
+        assert!(
+            s.master_in_camera.len() as f64 >= 0.8 * span as f64,
+            "segment {}",
+            s.index
+        );
+    }
+    assert!(
+        demo.segments[1].slave_in_camera.len() as f64
+            >= 0.8 * (demo.segments[1].end_frame - demo.segments[1].begin_frame + 1) as f64
+    );
+    assert!(timings.total >= timings.video_parsing + timings.interaction_estimation);
+    let json = serde_json::to_string(&demo).unwrap();
+    let back: GroundedDemo = serde_json::from_str(&json).unwrap();
+    back.validate().unwrap();
+    assert_eq!(back.segments.len(), 2);
+
+    // A truncated copy and a file that is no recording at all are errors.
+    let bytes = std::fs::read(&path).unwrap();
+    let cut = path.with_extension("cut.mcap");
+    std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
+    assert!(ground(&cut, None, &GroundingParams::default()).is_err());
+    std::fs::write(&cut, b"no recording here").unwrap();
+    assert!(ground(&cut, None, &GroundingParams::default()).is_err());
+    std::fs::remove_file(&cut).ok();
+    std::fs::remove_file(&path).ok();
+}
