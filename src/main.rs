@@ -61,6 +61,10 @@ enum Command {
         /// Print the grounded demo as JSON instead of a summary.
         #[arg(long)]
         json: bool,
+        /// Score against the recording's ground truth (`/gt/…`, sim recordings) and print the
+        /// evaluation as JSON.
+        #[arg(long)]
+        eval: bool,
     },
     /// What a recording (MCAP) holds: channels, schemas, message counts, metadata.
     Inspect {
@@ -152,7 +156,12 @@ fn run(cli: Cli) -> Result<ExitCode> {
             })
         }
         Command::Msg { command } => msg(command),
-        Command::Ground { demo, task, json } => {
+        Command::Ground {
+            demo,
+            task,
+            json,
+            eval,
+        } => {
             let params = fmimic_cloud::grounding::GroundingParams::default();
             let (grounded, timings) =
                 fmimic_cloud::grounding::ground(&demo, task.as_deref(), &params)?;
@@ -165,6 +174,20 @@ fn run(cli: Cli) -> Result<ExitCode> {
             let out = dir.join(format!("{stem}.json"));
             let text = serde_json::to_string_pretty(&grounded)?;
             std::fs::write(&out, &text).with_context(|| format!("writing {}", out.display()))?;
+            if eval {
+                let metadata = fmimic_cloud::grounding::demo_metadata(&demo)?;
+                let hand = fmimic_cloud::grounding::demonstrator_entity(&metadata, &params.video)
+                    .context("the recording names no demonstrator (gripper or hand)")?;
+                let evaluation =
+                    fmimic_cloud::grounding::evaluate(&demo, &grounded, timings, &hand)?;
+                let mut value = serde_json::to_value(&evaluation)?;
+                value["stored"] = serde_json::Value::String(out.display().to_string());
+                if json {
+                    value["grounded"] = serde_json::to_value(&grounded)?;
+                }
+                println!("{}", serde_json::to_string_pretty(&value)?);
+                return Ok(ExitCode::SUCCESS);
+            }
             if json {
                 println!("{text}");
                 return Ok(ExitCode::SUCCESS);

@@ -58,6 +58,31 @@ fn grounds_a_pick_and_place_demo() {
     back.validate().unwrap();
     assert_eq!(back.segments.len(), 2);
 
+    // Scored against the recording's ground truth.
+    let metadata = fmimic_cloud::grounding::demo_metadata(&path).unwrap();
+    let hand =
+        fmimic_cloud::grounding::demonstrator_entity(&metadata, &GroundingParams::default().video)
+            .unwrap();
+    assert_eq!(hand, "gripper");
+    let e = fmimic_cloud::grounding::evaluate(&path, &demo, timings, &hand).unwrap();
+    assert!(
+        e.segments.labels_correct && e.segments.expected_count == 2,
+        "{:?}",
+        e.segments
+    );
+    // Begins lead the true contact (fingers within ε = 2 cm before they touch): measured 3–7
+    // frames at 10 Hz; ends within a few frames.
+    assert!(
+        e.segments.boundary_error_frames_max <= 10,
+        "{:?}",
+        e.segments
+    );
+    assert!(
+        e.gripper.translation_mm.median < 1e-6,
+        "robot demo: the gripper channel is exact"
+    );
+    assert!(e.tracking.translation_mm.median < 3.0, "{:?}", e.tracking);
+
     // A truncated copy and a file that is no recording at all are errors.
     let bytes = std::fs::read(&path).unwrap();
     let cut = path.with_extension("cut.mcap");

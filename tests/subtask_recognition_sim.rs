@@ -50,7 +50,7 @@ fn segments_of_sim_demos_have_the_right_phase_master_and_slave() {
         };
         assert!(fmimic::sim::record(&request, &path).unwrap());
         let intervals = parse_video(&path, VideoParsingParams::default()).unwrap();
-        let labels = recognize_subtasks(&intervals, "gripper", Some(text));
+        let labels = recognize_subtasks(&intervals, "gripper", Some(text), 3);
         let got: Vec<(Phase, &str, &str)> = labels
             .iter()
             .map(|l| (l.phase, l.master.as_str(), l.slave.as_str()))

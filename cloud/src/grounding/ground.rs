@@ -19,7 +19,7 @@ use thiserror::Error;
 use super::interaction_estimation::{HandPoseError, gripper_in_camera};
 use super::object_model::ObjectModel;
 use super::object_pose_tracking::{ObjectTracker, TrackerParams};
-use super::subtask_recognition::recognize_subtasks;
+use super::subtask_recognition::{recognize_subtasks, release_gap_frames};
 use super::video_parsing::{VideoParsingError, VideoParsingParams, parse_video};
 use crate::ingest::{
     ChannelMap, DemoMetadata, DepthBuffer, FrameReader, IngestError, read_metadata,
@@ -88,6 +88,26 @@ fn file_hash(path: &Path) -> Result<ContentHash, IngestError> {
     Ok(ContentHash::from_blake3(hasher.finalize()))
 }
 
+/// The mask label of the demonstrator (gripper or hand) of a recording.
+pub fn demonstrator_entity(metadata: &DemoMetadata, params: &VideoParsingParams) -> Option<String> {
+    params
+        .hand_entities
+        .iter()
+        .find(|h| metadata.mask_labels.values().any(|l| l == *h))
+        .cloned()
+}
+
+/// Reads and parses a recording's `fmimic` metadata record.
+pub fn demo_metadata(path: &Path) -> Result<DemoMetadata, GroundingError> {
+    let metadata_error = |reason: String| GroundingError::Metadata {
+        path: path.to_owned(),
+        reason,
+    };
+    let entries = read_metadata(path, "fmimic")?
+        .ok_or_else(|| metadata_error("no fmimic metadata record".into()))?;
+    DemoMetadata::from_entries(&entries).map_err(metadata_error)
+}
+
 /// Grounds one recording. `task_text` overrides the recording's own instruction.
 pub fn ground(
     path: &Path,
@@ -105,18 +125,12 @@ pub fn ground(
     let task_text = task_text
         .map(str::to_owned)
         .or_else(|| metadata.task_text.clone());
-    let hand = params
-        .video
-        .hand_entities
-        .iter()
-        .find(|h| metadata.mask_labels.values().any(|l| l == *h))
-        .cloned()
-        .ok_or_else(|| {
-            metadata_error(format!(
-                "no demonstrator ({}) among the mask labels",
-                params.video.hand_entities.join(", ")
-            ))
-        })?;
+    let hand = demonstrator_entity(&metadata, &params.video).ok_or_else(|| {
+        metadata_error(format!(
+            "no demonstrator ({}) among the mask labels",
+            params.video.hand_entities.join(", ")
+        ))
+    })?;
 
     // Video parsing: contact markers t_b / t_e and segments (paper eq. for t_b, t_e).
     let t = Instant::now();
@@ -125,7 +139,8 @@ pub fn ground(
 
     // Subtask recognition: phase, master, slave, text per segment.
     let t = Instant::now();
-    let labels = recognize_subtasks(&intervals, &hand, task_text.as_deref());
+    let gap = release_gap_frames(metadata.fps.unwrap_or(30.0));
+    let labels = recognize_subtasks(&intervals, &hand, task_text.as_deref(), gap);
     let subtask_recognition = t.elapsed().as_secs_f64();
 
     // Interaction estimation: ξ_G for every frame, ξ_O for the objects the segments involve.

@@ -3,6 +3,7 @@
 //! the gripper pose track (from hand keypoints or a gripper channel) and object pose tracks
 //! against object models from the recording.
 
+pub mod evaluation;
 pub mod ground;
 pub mod interaction_estimation;
 pub mod object_model;
@@ -10,13 +11,16 @@ pub mod object_pose_tracking;
 pub mod subtask_recognition;
 pub mod video_parsing;
 
-pub use ground::{GroundingError, GroundingParams, GroundingTimings, ground};
+pub use evaluation::{GroundingEvaluation, evaluate};
+pub use ground::{
+    GroundingError, GroundingParams, GroundingTimings, demo_metadata, demonstrator_entity, ground,
+};
 pub use interaction_estimation::{
     GripperSource, HandPoseError, gripper_in_camera, gripper_pose_from_hand,
 };
 pub use object_model::ObjectModel;
 pub use object_pose_tracking::{ObjectTracker, PoseError, PoseEstimate, TrackerParams, pose_error};
-pub use subtask_recognition::{SubtaskLabel, recognize_subtasks};
+pub use subtask_recognition::{SubtaskLabel, recognize_subtasks, release_gap_frames};
 pub use video_parsing::{
     ContactInterval, VideoParser, VideoParsingError, VideoParsingParams, contact_markers,
     parse_video,

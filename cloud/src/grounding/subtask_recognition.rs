@@ -4,7 +4,8 @@
 //!
 //! - a hand/gripper–object interval is a **grasp** of that object: O_m = the object,
 //!   O_s = the hand or gripper;
-//! - an object–object interval while one of the two is held (its grasp interval overlaps) is a
+//! - an object–object interval while one of the two is held (its grasp interval overlaps, or
+//!   ended at most `release_gap_frames` before: an object let go just above its goal) is a
 //!   **manipulation**: O_m = the held object, O_s = the other one;
 //! - an object–object interval with neither held is no interaction of the demonstrator and is
 //!   left out (things knocked into each other).
@@ -27,8 +28,15 @@ pub struct SubtaskLabel {
     pub text: String,
 }
 
-fn overlaps(a: &ContactInterval, b: &ContactInterval) -> bool {
-    a.begin_frame <= b.end_frame && b.begin_frame <= a.end_frame
+/// Whether `grasp` holds its object during `contact`, allowing a release just before it.
+fn held(grasp: &ContactInterval, contact: &ContactInterval, release_gap_frames: u64) -> bool {
+    grasp.begin_frame <= contact.end_frame
+        && contact.begin_frame <= grasp.end_frame + release_gap_frames
+}
+
+/// How many frames a release may precede the contact it causes: 0.3 s at `fps`.
+pub fn release_gap_frames(fps: f64) -> u64 {
+    (0.3 * fps).ceil().max(1.0) as u64
 }
 
 /// Labels contact intervals; `hand` names the demonstrator entity (`gripper` or `hand`).
@@ -37,6 +45,7 @@ pub fn recognize_subtasks(
     intervals: &[ContactInterval],
     hand: &str,
     task_text: Option<&str>,
+    release_gap_frames: u64,
 ) -> Vec<SubtaskLabel> {
     let partner = |i: &ContactInterval| -> Option<String> {
         match (i.a == hand, i.b == hand) {
@@ -52,7 +61,7 @@ pub fn recognize_subtasks(
     let held_during = |object: &str, interval: &ContactInterval| {
         grasps
             .iter()
-            .any(|(g, o)| o == object && overlaps(g, interval))
+            .any(|(g, o)| o == object && held(g, interval, release_gap_frames))
     };
     let mentions = |text: &str, name: &str| {
         let words: Vec<String> = text
@@ -127,7 +136,8 @@ mod tests {
             interval("fruit", "gripper", 10, 60),
             interval("fruit", "plate", 50, 90),
         ];
-        let labels = recognize_subtasks(&intervals, "gripper", Some("put the fruit on the plate"));
+        let labels =
+            recognize_subtasks(&intervals, "gripper", Some("put the fruit on the plate"), 3);
         assert_eq!(labels.len(), 2);
         assert_eq!(
             (
@@ -159,6 +169,7 @@ mod tests {
             &intervals,
             "gripper",
             Some("stack the small block on the large block"),
+            3,
         );
         assert_eq!(labels[1].master, "block");
         assert_eq!(labels[1].slave, "base_block");
@@ -167,12 +178,20 @@ mod tests {
     }
 
     #[test]
+    fn a_release_just_before_the_contact_still_counts_as_held() {
+        let intervals = [interval("fruit", "gripper", 10, 48), interval("fruit", "plate", 50, 90)];
+        assert_eq!(recognize_subtasks(&intervals, "gripper", None, 3).len(), 2);
+        assert_eq!(recognize_subtasks(&intervals, "gripper", None, 1).len(), 1);
+        assert_eq!(release_gap_frames(30.0), 9);
+    }
+
+    #[test]
     fn contacts_without_the_demonstrator_are_left_out() {
         let intervals = [
             interval("cup", "plate", 0, 10),
             interval("cup", "hand", 20, 30),
         ];
-        let labels = recognize_subtasks(&intervals, "hand", None);
+        let labels = recognize_subtasks(&intervals, "hand", None, 3);
         assert_eq!(labels.len(), 1);
         assert_eq!(labels[0].phase, Phase::Grasp);
         assert_eq!(labels[0].slave, "hand");

@@ -1,0 +1,235 @@
+//! Evaluation of grounding against a sim recording's ground truth (`/gt/…` channels, which the
+//! pipeline itself never reads): object and gripper track errors, segments against the true
+//! contact events labelled by the same rule, and per-step timings.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use fmimic_shared::model::GroundedDemo;
+use nalgebra::Isometry3;
+use serde::Serialize;
+
+use super::ground::{GroundingError, GroundingTimings};
+use super::subtask_recognition::{SubtaskLabel, recognize_subtasks};
+use super::video_parsing::ContactInterval;
+use crate::ingest::{ChannelMap, FrameReader, IngestError, McapEvent, McapStream};
+
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct Stats {
+    pub median: f64,
+    pub p95: f64,
+    pub count: usize,
+}
+
+impl Stats {
+    fn of(values: &[f64]) -> Self {
+        if values.is_empty() {
+            return Self {
+                median: f64::NAN,
+                p95: f64::NAN,
+                count: 0,
+            };
+        }
+        let mut v = values.to_vec();
+        v.sort_by(f64::total_cmp);
+        let at = |q: f64| v[((q * (v.len() - 1) as f64).round() as usize).min(v.len() - 1)];
+        Self {
+            median: at(0.5),
+            p95: at(0.95),
+            count: v.len(),
+        }
+    }
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct TrackErrors {
+    pub translation_mm: Stats,
+    /// Raw rotation angle; rotationally symmetric objects (cups, plates) have no true rotation
+    /// about their axis, so read it with `objects` below.
+    pub rotation_deg: Stats,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct SegmentScore {
+    pub count: usize,
+    pub expected_count: usize,
+    /// Largest |t_b − true t_b| and |t_e − true t_e| over matched segments, frames.
+    pub boundary_error_frames_max: u64,
+    /// Every segment matches the ground-truth one in order, phase, master and slave.
+    pub labels_correct: bool,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct GroundingEvaluation {
+    pub tracking: TrackErrors,
+    /// Per object (translation, rotation) errors.
+    pub objects: BTreeMap<String, TrackErrors>,
+    pub gripper: TrackErrors,
+    pub segments: SegmentScore,
+    pub timing_s: GroundingTimings,
+}
+
+/// The true contact intervals of the recording, from its `/gt/contacts` begin / end events.
+pub fn true_contacts(path: &Path) -> Result<Vec<ContactInterval>, IngestError> {
+    let mut open: BTreeMap<(String, String), u64> = BTreeMap::new();
+    let mut out = Vec::new();
+    for event in McapStream::open(path)? {
+        let McapEvent::Message {
+            channel,
+            data,
+            log_time_ns,
+        } = event?
+        else {
+            continue;
+        };
+        if channel.topic != "/gt/contacts" {
+            continue;
+        }
+        let bad = |reason: String| IngestError::Message {
+            path: path.to_owned(),
+            topic: channel.topic.clone(),
+            index: 0,
+            log_time_ns,
+            reason,
+        };
+        let v: serde_json::Value = serde_json::from_slice(&data).map_err(|e| bad(e.to_string()))?;
+        let field = |k: &str| {
+            v.get(k)
+                .and_then(|x| x.as_str())
+                .map(str::to_owned)
+                .ok_or_else(|| bad(format!("no {k}")))
+        };
+        let (a, b, kind) = (field("a")?, field("b")?, field("event")?);
+        let frame = v
+            .get("frame_index")
+            .and_then(serde_json::Value::as_u64)
+            .ok_or_else(|| bad("no frame_index".into()))?;
+        match kind.as_str() {
+            "begin" => {
+                open.insert((a, b), frame);
+            }
+            "end" => {
+                if let Some(begin) = open.remove(&(a.clone(), b.clone())) {
+                    out.push(ContactInterval {
+                        a,
+                        b,
+                        begin_frame: begin,
+                        end_frame: frame,
+                        hand_path_m: f64::NAN,
+                    });
+                }
+            }
+            other => return Err(bad(format!("unknown contact event {other:?}"))),
+        }
+    }
+    out.sort_by(|x, y| (x.begin_frame, &x.a, &x.b).cmp(&(y.begin_frame, &y.a, &y.b)));
+    Ok(out)
+}
+
+/// The segments the ground truth implies: true contacts of the demonstrator and the objects
+/// (not the table or background; object–object contacts present from the first frame are the
+/// scene's layout), labelled by the same rule as the pipeline.
+pub fn true_segments(
+    contacts: &[ContactInterval],
+    hand: &str,
+    task_text: Option<&str>,
+    release_gap_frames: u64,
+) -> Vec<SubtaskLabel> {
+    let ignored = ["table", "background"];
+    let kept: Vec<ContactInterval> = contacts
+        .iter()
+        .filter(|c| !ignored.contains(&c.a.as_str()) && !ignored.contains(&c.b.as_str()))
+        .filter(|c| c.a == hand || c.b == hand || c.begin_frame > 0)
+        .cloned()
+        .collect();
+    recognize_subtasks(&kept, hand, task_text, release_gap_frames)
+}
+
+/// (estimate, ground truth) pose pairs.
+type PosePairs = Vec<(Isometry3<f64>, Isometry3<f64>)>;
+
+fn errors(pairs: &[(Isometry3<f64>, Isometry3<f64>)]) -> TrackErrors {
+    let t: Vec<f64> = pairs
+        .iter()
+        .map(|(e, g)| (e.translation.vector - g.translation.vector).norm() * 1e3)
+        .collect();
+    let r: Vec<f64> = pairs
+        .iter()
+        .map(|(e, g)| e.rotation.angle_to(&g.rotation).to_degrees())
+        .collect();
+    TrackErrors {
+        translation_mm: Stats::of(&t),
+        rotation_deg: Stats::of(&r),
+    }
+}
+
+/// Scores a grounded demo against the ground truth of its recording.
+pub fn evaluate(
+    path: &Path,
+    demo: &GroundedDemo,
+    timings: GroundingTimings,
+    hand: &str,
+) -> Result<GroundingEvaluation, GroundingError> {
+    // Ground truth per frame time (ns).
+    let mut gt_objects: BTreeMap<u64, BTreeMap<String, Isometry3<f64>>> = BTreeMap::new();
+    let mut gt_gripper: BTreeMap<u64, Isometry3<f64>> = BTreeMap::new();
+    for frame in FrameReader::open(path, ChannelMap::default(), true)? {
+        let frame = frame?;
+        if let Some(g) = frame.gt_camera_from_gripper {
+            gt_gripper.insert(frame.log_time_ns, g);
+        }
+        gt_objects.insert(frame.log_time_ns, frame.gt_camera_from_object);
+    }
+    let ns = |t_s: f64| (t_s * 1e9).round() as u64;
+    let mut object_pairs: BTreeMap<String, PosePairs> = BTreeMap::new();
+    let mut gripper_pairs = Vec::new();
+    for s in &demo.segments {
+        for p in &s.gripper_in_camera {
+            if let Some(g) = gt_gripper.get(&ns(p.t_s)) {
+                gripper_pairs.push((p.pose, *g));
+            }
+        }
+        for (name, track) in [
+            (&s.master, &s.master_in_camera),
+            (&s.slave, &s.slave_in_camera),
+        ] {
+            for p in track {
+                if let Some(g) = gt_objects.get(&ns(p.t_s)).and_then(|m| m.get(name)) {
+                    object_pairs
+                        .entry(name.clone())
+                        .or_default()
+                        .push((p.pose, *g));
+                }
+            }
+        }
+    }
+    let all: Vec<_> = object_pairs.values().flatten().copied().collect();
+    let gap = super::subtask_recognition::release_gap_frames(demo.fps);
+    let expected = true_segments(&true_contacts(path)?, hand, demo.task_text.as_deref(), gap);
+    let mut boundary = 0u64;
+    let mut correct = expected.len() == demo.segments.len();
+    for (s, e) in demo.segments.iter().zip(&expected) {
+        if (s.phase, &s.master, &s.slave) != (e.phase, &e.master, &e.slave) {
+            correct = false;
+            continue;
+        }
+        boundary = boundary
+            .max(u64::from(s.begin_frame).abs_diff(e.begin_frame))
+            .max(u64::from(s.end_frame).abs_diff(e.end_frame));
+    }
+    Ok(GroundingEvaluation {
+        tracking: errors(&all),
+        objects: object_pairs
+            .iter()
+            .map(|(k, v)| (k.clone(), errors(v)))
+            .collect(),
+        gripper: errors(&gripper_pairs),
+        segments: SegmentScore {
+            count: demo.segments.len(),
+            expected_count: expected.len(),
+            boundary_error_frames_max: boundary,
+            labels_correct: correct,
+        },
+        timing_s: timings,
+    })
+}
