@@ -179,7 +179,10 @@ mod tests {
 
     #[test]
     fn a_release_just_before_the_contact_still_counts_as_held() {
-        let intervals = [interval("fruit", "gripper", 10, 48), interval("fruit", "plate", 50, 90)];
+        let intervals = [
+            interval("fruit", "gripper", 10, 48),
+            interval("fruit", "plate", 50, 90),
+        ];
         assert_eq!(recognize_subtasks(&intervals, "gripper", None, 3).len(), 2);
         assert_eq!(recognize_subtasks(&intervals, "gripper", None, 1).len(), 1);
         assert_eq!(release_gap_frames(30.0), 9);

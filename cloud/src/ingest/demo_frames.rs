@@ -51,6 +51,9 @@ pub enum DepthBuffer {
     Metres(Vec<f32>),
 }
 
+/// Most negative finger opening read as closed (joint penetration), metres.
+const MAX_NEGATIVE_WIDTH_M: f64 = 0.001;
+
 /// Number of hand keypoints (MediaPipe order: 0 wrist, 4 thumb tip, 8 index tip).
 pub const HAND_KEYPOINTS: usize = 21;
 
@@ -370,8 +373,11 @@ impl FrameReader {
                 let w = v
                     .get("width_m")
                     .and_then(serde_json::Value::as_f64)
-                    .filter(|w| w.is_finite() && *w >= 0.0);
-                let w = w.ok_or_else(|| bad(self, "no finite non-negative width_m".into()))?;
+                    .filter(|w| w.is_finite() && *w >= -MAX_NEGATIVE_WIDTH_M);
+                // Finger joints settle a hair past closed: a width down to −1 mm reads as 0.
+                let w = w
+                    .ok_or_else(|| bad(self, "no finite width_m ≥ −1 mm".into()))?
+                    .max(0.0);
                 self.partial
                     .get_or_insert_with(Partial::default)
                     .gripper_width_m = Some(w);
