@@ -16,10 +16,7 @@ use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
 use fmimic_cloud::grounding::{ObjectModel, ObjectTracker, TrackerParams, pose_error};
-use fmimic_cloud::ingest::{ChannelMap, DemoMetadata, DepthBuffer, FrameReader, read_metadata};
-use fmimic_shared::geometry::{
-    BackProjectionOptions, DepthImage, InstanceMask, back_project_depth,
-};
+use fmimic_cloud::ingest::{ChannelMap, DemoMetadata, FrameReader, read_metadata};
 use serde::Serialize;
 
 /// Tasks the demo records by default: grasping, stacking, placing, lifting a lid, pouring.
@@ -109,26 +106,17 @@ pub fn track_objects(path: &Path, task: &str) -> Result<(usize, Vec<ObjectReport
     for frame in FrameReader::open(path, ChannelMap::default(), true)? {
         let frame = frame?;
         frames += 1;
-        let depth = match &frame.depth {
-            DepthBuffer::Millimetres(d) => DepthImage::Millimetres(d),
-            DepthBuffer::Metres(d) => DepthImage::Metres(d),
-        };
-        let Some(mask) = &frame.mask else {
+        if frame.mask.is_none() {
             bail!(
                 "{}: frame {} has no instance mask",
                 path.display(),
                 frame.index
-            )
-        };
+            );
+        }
         for t in &mut tracks {
-            let options = BackProjectionOptions {
-                stride: 1,
-                mask: Some(InstanceMask {
-                    labels: mask,
-                    label: t.mask_id,
-                }),
-            };
-            let points = back_project_depth(&frame.intrinsics, depth, &options)?.points_in_camera;
+            let points = frame
+                .points_of(t.mask_id)
+                .unwrap_or_else(|| Ok(Vec::new()))?;
             if points.len() >= TrackerParams::default().min_points {
                 t.visible += 1;
             }

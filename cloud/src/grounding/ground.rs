@@ -8,9 +8,7 @@ use std::io::Read;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use fmimic_shared::geometry::{
-    BackProjectionOptions, DepthImage, GeometryError, InstanceMask, back_project_depth,
-};
+use fmimic_shared::geometry::GeometryError;
 use fmimic_shared::model::{ContentHash, GroundedDemo, Segment, TimedPose};
 use fmimic_shared::validate::{SCHEMA_VERSION, Validate, ValidationError};
 use nalgebra::Isometry3;
@@ -21,9 +19,7 @@ use super::object_model::ObjectModel;
 use super::object_pose_tracking::{ObjectTracker, TrackerParams};
 use super::subtask_recognition::{recognize_subtasks, release_gap_frames};
 use super::video_parsing::{VideoParsingError, VideoParsingParams, parse_video};
-use crate::ingest::{
-    ChannelMap, DemoMetadata, DepthBuffer, FrameReader, IngestError, read_metadata,
-};
+use crate::ingest::{ChannelMap, DemoMetadata, FrameReader, IngestError, read_metadata};
 
 #[derive(Debug, Clone, Default)]
 pub struct GroundingParams {
@@ -193,32 +189,19 @@ pub fn ground(
         if trackers.is_empty() {
             continue;
         }
-        let Some(mask) = &frame.mask else {
-            return Err(metadata_error(format!(
-                "frame {} has no instance mask",
-                frame.index
-            )));
-        };
-        let depth = match &frame.depth {
-            DepthBuffer::Millimetres(d) => DepthImage::Millimetres(d),
-            DepthBuffer::Metres(d) => DepthImage::Metres(d),
-        };
         for (name, (mask_id, tracker)) in &mut trackers {
             let geometry = |source| GroundingError::Geometry {
                 path: path.to_owned(),
                 frame: frame.index,
                 source,
             };
-            let options = BackProjectionOptions {
-                stride: 1,
-                mask: Some(InstanceMask {
-                    labels: mask,
-                    label: *mask_id,
-                }),
+            let Some(points) = frame.points_of(*mask_id) else {
+                return Err(metadata_error(format!(
+                    "frame {} has no instance mask",
+                    frame.index
+                )));
             };
-            let points = back_project_depth(&frame.intrinsics, depth, &options)
-                .map_err(geometry)?
-                .points_in_camera;
+            let points = points.map_err(geometry)?;
             if let Some(estimate) = tracker.track(&points).map_err(geometry)? {
                 object_tracks.entry(name.clone()).or_default().insert(
                     frame.index,

@@ -34,13 +34,13 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use fmimic_shared::geometry::{
-    BackProjectionOptions, DepthImage, GeometryError, InstanceMask, KdTree3, PointCloud,
-    back_project_depth, voxel_downsample,
+    BackProjectionOptions, GeometryError, InstanceMask, KdTree3, PointCloud, back_project_depth,
+    voxel_downsample,
 };
 use nalgebra::Point3;
 use thiserror::Error;
 
-use crate::ingest::{ChannelMap, DemoMetadata, DepthBuffer, Frame, FrameReader, IngestError};
+use crate::ingest::{ChannelMap, DemoMetadata, Frame, FrameReader, IngestError};
 
 /// Parameters of video parsing; ε and γ carry the paper's defaults (implementation details).
 #[derive(Debug, Clone, PartialEq)]
@@ -304,10 +304,7 @@ impl VideoParser {
             .mask
             .as_deref()
             .ok_or(VideoParsingError::NoMask { frame: frame.index })?;
-        let depth = match &frame.depth {
-            DepthBuffer::Millimetres(d) => DepthImage::Millimetres(d),
-            DepthBuffer::Metres(d) => DepthImage::Metres(d),
-        };
+        let depth = frame.depth.as_image();
         let mut clouds = Vec::with_capacity(self.entities.len());
         for (mask_id, _) in &self.entities {
             let options = BackProjectionOptions {
@@ -416,6 +413,7 @@ pub fn parse_video(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::ingest::DepthBuffer;
     use approx::assert_relative_eq;
 
     const EPS: f64 = 0.02;

@@ -7,7 +7,10 @@ use std::collections::BTreeMap;
 use std::fs::File;
 use std::path::{Path, PathBuf};
 
-use fmimic_shared::geometry::PinholeIntrinsics;
+use fmimic_shared::geometry::{
+    BackProjectionOptions, DepthImage, GeometryError, InstanceMask, PinholeIntrinsics,
+    back_project_depth,
+};
 use nalgebra::{Isometry3, Point3, Quaternion, Translation3, UnitQuaternion};
 
 use super::error::IngestError;
@@ -49,6 +52,35 @@ impl Default for ChannelMap {
 pub enum DepthBuffer {
     Millimetres(Vec<u16>),
     Metres(Vec<f32>),
+}
+
+impl DepthBuffer {
+    /// The buffer as the geometry kernels take it.
+    pub fn as_image(&self) -> DepthImage<'_> {
+        match self {
+            DepthBuffer::Millimetres(d) => DepthImage::Millimetres(d),
+            DepthBuffer::Metres(d) => DepthImage::Metres(d),
+        }
+    }
+}
+
+impl Frame {
+    /// The back-projected points (camera frame) of the pixels labelled `mask_id`; `None` when
+    /// the frame has no instance mask.
+    pub fn points_of(&self, mask_id: u16) -> Option<Result<Vec<Point3<f64>>, GeometryError>> {
+        let labels = self.mask.as_deref()?;
+        let options = BackProjectionOptions {
+            stride: 1,
+            mask: Some(InstanceMask {
+                labels,
+                label: mask_id,
+            }),
+        };
+        Some(
+            back_project_depth(&self.intrinsics, self.depth.as_image(), &options)
+                .map(|p| p.points_in_camera),
+        )
+    }
 }
 
 /// Most negative finger opening read as closed (joint penetration), metres.
