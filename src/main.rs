@@ -163,8 +163,12 @@ fn run(cli: Cli) -> Result<ExitCode> {
             eval,
         } => {
             let params = fmimic_cloud::grounding::GroundingParams::default();
-            let (grounded, timings) =
-                fmimic_cloud::grounding::ground(&demo, task.as_deref(), &params)?;
+            let (grounded, timings) = fmimic_cloud::grounding::ground(
+                &demo,
+                task.as_deref(),
+                &params,
+                &fmimic_cloud::reasoner::OfflineReasoner::default(),
+            )?;
             let dir = data_dir.join("grounded");
             std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
             let stem = demo

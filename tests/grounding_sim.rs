@@ -4,6 +4,7 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use fmimic_cloud::grounding::{GroundingParams, ground};
+use fmimic_cloud::reasoner::OfflineReasoner;
 use fmimic_shared::model::{GroundedDemo, Phase};
 use fmimic_shared::validate::Validate;
 
@@ -20,7 +21,13 @@ fn grounds_a_pick_and_place_demo() {
         extra: &[],
     };
     assert!(fmimic::sim::record(&request, &path).unwrap());
-    let (demo, timings) = ground(&path, None, &GroundingParams::default()).unwrap();
+    let (demo, timings) = ground(
+        &path,
+        None,
+        &GroundingParams::default(),
+        &OfflineReasoner::default(),
+    )
+    .unwrap();
     assert_eq!(
         demo.task_text.as_deref(),
         Some("put the fruit on the plate")
@@ -87,9 +94,73 @@ fn grounds_a_pick_and_place_demo() {
     let bytes = std::fs::read(&path).unwrap();
     let cut = path.with_extension("cut.mcap");
     std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
-    assert!(ground(&cut, None, &GroundingParams::default()).is_err());
+    assert!(
+        ground(
+            &cut,
+            None,
+            &GroundingParams::default(),
+            &OfflineReasoner::default()
+        )
+        .is_err()
+    );
     std::fs::write(&cut, b"no recording here").unwrap();
-    assert!(ground(&cut, None, &GroundingParams::default()).is_err());
+    assert!(
+        ground(
+            &cut,
+            None,
+            &GroundingParams::default(),
+            &OfflineReasoner::default()
+        )
+        .is_err()
+    );
     std::fs::remove_file(&cut).ok();
+    std::fs::remove_file(&path).ok();
+}
+
+#[test]
+fn task_recognition_finds_the_lid_on_the_saucepan() {
+    use fmimic_shared::model::RelationKind;
+    let path = std::env::temp_dir().join(format!("fmimic-ground-lid-{}.mcap", std::process::id()));
+    let request = fmimic::sim::RecordRequest {
+        task: "take_lid_off_saucepan",
+        variant: "seen",
+        seed: 1,
+        width: 320,
+        height: 240,
+        fps: 5.0,
+        extra: &[],
+    };
+    assert!(fmimic::sim::record(&request, &path).unwrap());
+    let (demo, _) = ground(
+        &path,
+        None,
+        &GroundingParams::default(),
+        &OfflineReasoner::default(),
+    )
+    .unwrap();
+    assert_eq!(
+        demo.task_text.as_deref(),
+        Some("take the lid off the saucepan")
+    );
+    let lid = demo
+        .objects
+        .iter()
+        .find(|o| o.name == "lid")
+        .expect("lid detected");
+    assert!(
+        lid.relations
+            .iter()
+            .any(|r| r.kind == RelationKind::On && r.other == "saucepan"),
+        "{lid:?}"
+    );
+    // The offline reasoner will not invent an instruction it was not given.
+    let (with_task, _) = ground(
+        &path,
+        Some("lift the lid"),
+        &GroundingParams::default(),
+        &OfflineReasoner::default(),
+    )
+    .unwrap();
+    assert_eq!(with_task.task_text.as_deref(), Some("lift the lid"));
     std::fs::remove_file(&path).ok();
 }

@@ -2,3 +2,4 @@
 
 pub mod grounding;
 pub mod ingest;
+pub mod reasoner;

@@ -4,4 +4,5 @@
 pub mod geometry;
 pub mod model;
 pub mod protocol;
+pub mod reasoner;
 pub mod validate;

@@ -1,7 +1,7 @@
-//! The grounding pipeline of one demo (paper: "Human-object Interaction Grounding"): video
-//! parsing → subtask recognition → interaction estimation, into a [`GroundedDemo`]. Task
-//! recognition (keyframes + reasoner) is not in this build: the task text comes from the user
-//! or the recording's metadata.
+//! The grounding pipeline of one demo (paper: "Human-object Interaction Grounding"): task
+//! recognition → video parsing → subtask recognition → interaction estimation, into a
+//! [`GroundedDemo`]. With the offline reasoner, T_t comes from the user or the recording's
+//! metadata and T_o's relations from geometry.
 
 use std::collections::BTreeMap;
 use std::io::Read;
@@ -10,6 +10,7 @@ use std::time::Instant;
 
 use fmimic_shared::geometry::GeometryError;
 use fmimic_shared::model::{ContentHash, GroundedDemo, Segment, TimedPose};
+use fmimic_shared::reasoner::Reasoner;
 use fmimic_shared::validate::{SCHEMA_VERSION, Validate, ValidationError};
 use nalgebra::Isometry3;
 use thiserror::Error;
@@ -18,6 +19,7 @@ use super::interaction_estimation::{HandPoseError, gripper_in_camera};
 use super::object_model::ObjectModel;
 use super::object_pose_tracking::{ObjectTracker, TrackerParams};
 use super::subtask_recognition::{recognize_subtasks, release_gap_frames};
+use super::task_recognition::recognize_task;
 use super::video_parsing::{VideoParsingError, VideoParsingParams, parse_video};
 use crate::ingest::{ChannelMap, DemoMetadata, FrameReader, IngestError, read_metadata};
 
@@ -30,6 +32,7 @@ pub struct GroundingParams {
 /// Wall time of each step, seconds.
 #[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
 pub struct GroundingTimings {
+    pub task_recognition: f64,
     pub video_parsing: f64,
     pub subtask_recognition: f64,
     pub interaction_estimation: f64,
@@ -57,6 +60,12 @@ pub enum GroundingError {
         frame: u64,
         #[source]
         source: HandPoseError,
+    },
+    #[error("{path}: reasoner: {source}")]
+    Reasoner {
+        path: PathBuf,
+        #[source]
+        source: fmimic_shared::reasoner::ReasonerError,
     },
     #[error("{path}: the grounded demo is invalid: {source}")]
     Invalid {
@@ -109,6 +118,7 @@ pub fn ground(
     path: &Path,
     task_text: Option<&str>,
     params: &GroundingParams,
+    reasoner: &dyn Reasoner,
 ) -> Result<(GroundedDemo, GroundingTimings), GroundingError> {
     let started = Instant::now();
     let metadata_error = |reason: String| GroundingError::Metadata {
@@ -127,6 +137,21 @@ pub fn ground(
             params.video.hand_entities.join(", ")
         ))
     })?;
+
+    // Task recognition: keyframes, detections, the reasoner's T_t and T_o.
+    let t = Instant::now();
+    let mut not_objects = params.video.ignored_entities.clone();
+    not_objects.push(hand.clone());
+    let recognition = recognize_task(
+        path,
+        &metadata,
+        metadata.frames.unwrap_or(0),
+        &not_objects,
+        task_text.as_deref(),
+        reasoner,
+    )?;
+    let task_text = Some(recognition.task_text);
+    let task_recognition = t.elapsed().as_secs_f64();
 
     // Video parsing: contact markers t_b / t_e and segments (paper eq. for t_b, t_e).
     let t = Instant::now();
@@ -241,6 +266,7 @@ pub fn ground(
         schema_version: SCHEMA_VERSION,
         source: file_hash(path)?,
         task_text,
+        objects: recognition.objects,
         fps: metadata.fps.unwrap_or(0.0),
         frames,
         world_from_camera,
@@ -251,6 +277,7 @@ pub fn ground(
         source,
     })?;
     let timings = GroundingTimings {
+        task_recognition,
         video_parsing,
         subtask_recognition,
         interaction_estimation,

@@ -9,6 +9,7 @@ pub mod interaction_estimation;
 pub mod object_model;
 pub mod object_pose_tracking;
 pub mod subtask_recognition;
+pub mod task_recognition;
 pub mod video_parsing;
 
 pub use evaluation::{GroundingEvaluation, evaluate};

@@ -3,7 +3,7 @@
 use nalgebra::Isometry3;
 use serde::{Deserialize, Serialize};
 
-use super::{ContentHash, Segment, pose};
+use super::{ContentHash, Segment, TaskObject, pose};
 use crate::validate::{self as v, Validate, ValidationError};
 
 /// One grounded demo recording.
@@ -15,6 +15,8 @@ pub struct GroundedDemo {
     pub source: ContentHash,
     /// T_t, from the user, the recording's metadata, or task recognition.
     pub task_text: Option<String>,
+    /// T_o: the task's objects and their relations on the first keyframe.
+    pub objects: Vec<TaskObject>,
     pub fps: f64,
     pub frames: u64,
     /// The camera's pose in the world at the first frame, when the recording gives it; tracks
@@ -30,6 +32,10 @@ impl Validate for GroundedDemo {
         self.source.validate()?;
         if let Some(t) = &self.task_text {
             v::text("task_text", t, v::MAX_TEXT_BYTES)?;
+        }
+        v::items("objects", self.objects.len(), 1024)?;
+        for (i, o) in self.objects.iter().enumerate() {
+            v::name(&format!("objects[{i}].name"), &o.name)?;
         }
         v::in_range("fps", self.fps, 0.0, 10_000.0)?;
         if let Some(p) = &self.world_from_camera {
