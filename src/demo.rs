@@ -16,7 +16,7 @@ use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
 use fmimic_cloud::grounding::{ObjectModel, ObjectTracker, TrackerParams, pose_error};
-use fmimic_cloud::ingest::{ChannelMap, DemoMetadata, FrameReader, read_metadata};
+use fmimic_cloud::ingest::{ChannelMap, FrameReader, read_demo_metadata};
 use serde::Serialize;
 
 /// Tasks the demo records by default: grasping, stacking, placing, lifting a lid, pouring.
@@ -76,11 +76,7 @@ fn percentile(values: &[f64], q: f64) -> f64 {
 
 /// Tracks every movable object of a recording and scores it against the ground truth.
 pub fn track_objects(path: &Path, task: &str) -> Result<(usize, Vec<ObjectReport>)> {
-    let entries = read_metadata(path, "fmimic")?
-        .with_context(|| format!("{}: no fmimic metadata", path.display()))?;
-    let metadata = DemoMetadata::from_entries(&entries)
-        .map_err(anyhow::Error::msg)
-        .with_context(|| format!("{}: metadata", path.display()))?;
+    let metadata = read_demo_metadata(path)?;
     struct Track {
         mask_id: u16,
         tracker: ObjectTracker,

@@ -8,19 +8,29 @@ use fmimic_cloud::reasoner::OfflineReasoner;
 use fmimic_shared::model::{GroundedDemo, Phase};
 use fmimic_shared::validate::Validate;
 
-#[test]
-fn grounds_a_pick_and_place_demo() {
-    let path = std::env::temp_dir().join(format!("fmimic-ground-{}.mcap", std::process::id()));
+/// A seen-variant demo of `task` at 320×240, recorded by the scripted demonstrator.
+fn record(task: &str, seed: u64, fps: f64) -> std::path::PathBuf {
+    let path =
+        std::env::temp_dir().join(format!("fmimic-ground-{}-{task}.mcap", std::process::id()));
     let request = fmimic::sim::RecordRequest {
-        task: "put_fruit_on_plate",
+        task,
         variant: "seen",
-        seed: 3,
+        seed,
         width: 320,
         height: 240,
-        fps: 10.0,
+        fps,
         extra: &[],
     };
-    assert!(fmimic::sim::record(&request, &path).unwrap());
+    assert!(
+        fmimic::sim::record(&request, &path).unwrap(),
+        "{task}: demonstrator failed"
+    );
+    path
+}
+
+#[test]
+fn grounds_a_pick_and_place_demo() {
+    let path = record("put_fruit_on_plate", 3, 10.0);
     let (demo, timings) = ground(
         &path,
         None,
@@ -120,17 +130,7 @@ fn grounds_a_pick_and_place_demo() {
 #[test]
 fn task_recognition_finds_the_lid_on_the_saucepan() {
     use fmimic_shared::model::RelationKind;
-    let path = std::env::temp_dir().join(format!("fmimic-ground-lid-{}.mcap", std::process::id()));
-    let request = fmimic::sim::RecordRequest {
-        task: "take_lid_off_saucepan",
-        variant: "seen",
-        seed: 1,
-        width: 320,
-        height: 240,
-        fps: 5.0,
-        extra: &[],
-    };
-    assert!(fmimic::sim::record(&request, &path).unwrap());
+    let path = record("take_lid_off_saucepan", 1, 5.0);
     let (demo, _) = ground(
         &path,
         None,

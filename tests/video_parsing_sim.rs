@@ -12,7 +12,6 @@
 use std::path::Path;
 
 use fmimic_cloud::grounding::{ContactInterval, VideoParsingParams, parse_video};
-use fmimic_cloud::ingest::{McapEvent, McapStream};
 
 /// How far our boundaries may be from the ground truth's, frames.
 #[derive(Debug, Clone, Copy)]
@@ -39,69 +38,29 @@ const ROBOT: Tolerance = Tolerance {
 const HAND: Tolerance = Tolerance { end: 5, ..ROBOT };
 
 fn record(task: &str, extra_args: &[&str], out: &Path) {
-    let output = fmimic::env::python_module("fmimic_sim")
-        .args([
-            "record",
-            "--task",
-            task,
-            "--variant",
-            "seen",
-            "--seed",
-            "5",
-            "--fps",
-            "10",
-        ])
-        .args(["--width", "320", "--height", "240"])
-        .args(extra_args)
-        .arg("--out")
-        .arg(out)
-        .output()
-        .expect("start the sim recorder (run infra/setup.sh)");
+    let request = fmimic::sim::RecordRequest {
+        task,
+        variant: "seen",
+        seed: 5,
+        width: 320,
+        height: 240,
+        fps: 10.0,
+        extra: extra_args,
+    };
     assert!(
-        output.status.success(),
-        "{task}: {}",
-        String::from_utf8_lossy(&output.stderr)
+        fmimic::sim::record(&request, out).unwrap(),
+        "{task}: demonstrator failed"
     );
 }
 
-/// Ground-truth contact intervals `(a, b, begin, end)` from the `/gt/contacts` events. The sim
-/// names the demonstrator `gripper` there, also in hand demos; it is renamed to `demonstrator`.
+/// Ground-truth contact intervals `(a, b, begin, end)` from the `/gt/contacts` events, the
+/// demonstrator named by its mask label.
 fn gt_contacts(path: &Path, demonstrator: &str) -> Vec<(String, String, u64, u64)> {
-    let mut stream = McapStream::open(path).unwrap();
-    let mut open = std::collections::BTreeMap::new();
-    let mut intervals = Vec::new();
-    while let Some(event) = stream.next_event() {
-        let McapEvent::Message { channel, data, .. } = event.unwrap() else {
-            continue;
-        };
-        if channel.topic != "/gt/contacts" {
-            continue;
-        }
-        let v: serde_json::Value = serde_json::from_slice(&data).unwrap();
-        let text = |k: &str| v[k].as_str().unwrap().to_owned();
-        let rename = |n: String| {
-            if n == "gripper" {
-                demonstrator.to_owned()
-            } else {
-                n
-            }
-        };
-        let (a, b) = (rename(text("a")), rename(text("b")));
-        let (a, b) = if a <= b { (a, b) } else { (b, a) };
-        let frame = v["frame_index"].as_u64().unwrap();
-        match v["event"].as_str().unwrap() {
-            "begin" => {
-                open.insert((a, b), frame);
-            }
-            "end" => {
-                let begin = open.remove(&(a.clone(), b.clone())).unwrap();
-                intervals.push((a, b, begin, frame));
-            }
-            other => panic!("unknown contact event {other}"),
-        }
-    }
-    assert!(open.is_empty(), "unterminated contacts: {open:?}");
-    intervals
+    fmimic_cloud::grounding::evaluation::true_contacts(path, demonstrator)
+        .unwrap()
+        .into_iter()
+        .map(|c| (c.a, c.b, c.begin_frame, c.end_frame))
+        .collect()
 }
 
 /// The ground truth restricted to what video parsing reports: pairs of the hand and objects

@@ -70,7 +70,9 @@ pub struct GroundingEvaluation {
 }
 
 /// The true contact intervals of the recording, from its `/gt/contacts` begin / end events.
-pub fn true_contacts(path: &Path) -> Result<Vec<ContactInterval>, IngestError> {
+/// The sim calls the demonstrator `gripper` there, in hand demos too: it is renamed to
+/// `demonstrator` (the mask label), and each pair ordered `a < b` as video parsing orders it.
+pub fn true_contacts(path: &Path, demonstrator: &str) -> Result<Vec<ContactInterval>, IngestError> {
     let mut open: BTreeMap<(String, String), u64> = BTreeMap::new();
     let mut out = Vec::new();
     for event in McapStream::open(path)? {
@@ -99,7 +101,15 @@ pub fn true_contacts(path: &Path) -> Result<Vec<ContactInterval>, IngestError> {
                 .map(str::to_owned)
                 .ok_or_else(|| bad(format!("no {k}")))
         };
-        let (a, b, kind) = (field("a")?, field("b")?, field("event")?);
+        let rename = |n: String| {
+            if n == "gripper" {
+                demonstrator.to_owned()
+            } else {
+                n
+            }
+        };
+        let (a, b, kind) = (rename(field("a")?), rename(field("b")?), field("event")?);
+        let (a, b) = if a <= b { (a, b) } else { (b, a) };
         let frame = v
             .get("frame_index")
             .and_then(serde_json::Value::as_u64)
@@ -109,18 +119,25 @@ pub fn true_contacts(path: &Path) -> Result<Vec<ContactInterval>, IngestError> {
                 open.insert((a, b), frame);
             }
             "end" => {
-                if let Some(begin) = open.remove(&(a.clone(), b.clone())) {
-                    out.push(ContactInterval {
-                        a,
-                        b,
-                        begin_frame: begin,
-                        end_frame: frame,
-                        hand_path_m: f64::NAN,
-                    });
-                }
+                let begin = open
+                    .remove(&(a.clone(), b.clone()))
+                    .ok_or_else(|| bad(format!("end of {a}–{b} without a begin")))?;
+                out.push(ContactInterval {
+                    a,
+                    b,
+                    begin_frame: begin,
+                    end_frame: frame,
+                    hand_path_m: f64::NAN,
+                });
             }
             other => return Err(bad(format!("unknown contact event {other:?}"))),
         }
+    }
+    if let Some(((a, b), begin)) = open.into_iter().next() {
+        return Err(IngestError::Metadata {
+            path: path.to_owned(),
+            reason: format!("/gt/contacts: contact {a}–{b} from frame {begin} never ends"),
+        });
     }
     out.sort_by(|x, y| (x.begin_frame, &x.a, &x.b).cmp(&(y.begin_frame, &y.a, &y.b)));
     Ok(out)
@@ -205,7 +222,12 @@ pub fn evaluate(
     }
     let all: Vec<_> = object_pairs.values().flatten().copied().collect();
     let gap = super::subtask_recognition::release_gap_frames(demo.fps);
-    let expected = true_segments(&true_contacts(path)?, hand, demo.task_text.as_deref(), gap);
+    let expected = true_segments(
+        &true_contacts(path, hand)?,
+        hand,
+        demo.task_text.as_deref(),
+        gap,
+    );
     let mut boundary = 0u64;
     let mut correct = expected.len() == demo.segments.len();
     for (s, e) in demo.segments.iter().zip(&expected) {

@@ -21,7 +21,7 @@ use super::object_pose_tracking::{ObjectTracker, TrackerParams};
 use super::subtask_recognition::{recognize_subtasks, release_gap_frames};
 use super::task_recognition::recognize_task;
 use super::video_parsing::{VideoParsingError, VideoParsingParams, parse_video};
-use crate::ingest::{ChannelMap, DemoMetadata, FrameReader, IngestError, read_metadata};
+use crate::ingest::{ChannelMap, DemoMetadata, FrameReader, IngestError, read_demo_metadata};
 
 #[derive(Debug, Clone, Default)]
 pub struct GroundingParams {
@@ -104,13 +104,7 @@ pub fn demonstrator_entity(metadata: &DemoMetadata, params: &VideoParsingParams)
 
 /// Reads and parses a recording's `fmimic` metadata record.
 pub fn demo_metadata(path: &Path) -> Result<DemoMetadata, GroundingError> {
-    let metadata_error = |reason: String| GroundingError::Metadata {
-        path: path.to_owned(),
-        reason,
-    };
-    let entries = read_metadata(path, "fmimic")?
-        .ok_or_else(|| metadata_error("no fmimic metadata record".into()))?;
-    DemoMetadata::from_entries(&entries).map_err(metadata_error)
+    Ok(read_demo_metadata(path)?)
 }
 
 /// Grounds one recording. `task_text` overrides the recording's own instruction.
@@ -125,9 +119,7 @@ pub fn ground(
         path: path.to_owned(),
         reason,
     };
-    let entries = read_metadata(path, "fmimic")?
-        .ok_or_else(|| metadata_error("no fmimic metadata record".into()))?;
-    let metadata = DemoMetadata::from_entries(&entries).map_err(metadata_error)?;
+    let metadata = demo_metadata(path)?;
     let task_text = task_text
         .map(str::to_owned)
         .or_else(|| metadata.task_text.clone());

@@ -31,7 +31,7 @@
 //! are kept.
 
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use fmimic_shared::geometry::{
     BackProjectionOptions, GeometryError, InstanceMask, KdTree3, PointCloud, back_project_depth,
@@ -40,7 +40,7 @@ use fmimic_shared::geometry::{
 use nalgebra::Point3;
 use thiserror::Error;
 
-use crate::ingest::{ChannelMap, DemoMetadata, Frame, FrameReader, IngestError};
+use crate::ingest::{ChannelMap, Frame, FrameReader, IngestError};
 
 /// Parameters of video parsing; ε and γ carry the paper's defaults (implementation details).
 #[derive(Debug, Clone, PartialEq)]
@@ -92,8 +92,6 @@ pub struct ContactInterval {
 pub enum VideoParsingError {
     #[error(transparent)]
     Ingest(#[from] IngestError),
-    #[error("{path}: {reason}")]
-    Metadata { path: PathBuf, reason: String },
     #[error("frame {frame}: {source}")]
     Geometry {
         frame: u64,
@@ -396,13 +394,7 @@ pub fn parse_video(
     path: &Path,
     params: VideoParsingParams,
 ) -> Result<Vec<ContactInterval>, VideoParsingError> {
-    let metadata_error = |reason: String| VideoParsingError::Metadata {
-        path: path.to_owned(),
-        reason,
-    };
-    let entries = crate::ingest::read_metadata(path, "fmimic")?
-        .ok_or_else(|| metadata_error("no fmimic metadata record".into()))?;
-    let metadata = DemoMetadata::from_entries(&entries).map_err(metadata_error)?;
+    let metadata = crate::ingest::read_demo_metadata(path)?;
     let mut parser = VideoParser::new(&metadata.mask_labels, params)?;
     for frame in FrameReader::open(path, ChannelMap::default(), false)? {
         parser.push(&frame?)?;

@@ -326,6 +326,17 @@ pub fn read_metadata(
     }
 }
 
+/// The parsed `fmimic` metadata record of a demo recording.
+pub fn read_demo_metadata(path: &Path) -> Result<DemoMetadata, IngestError> {
+    let metadata_error = |reason: String| IngestError::Metadata {
+        path: path.to_owned(),
+        reason,
+    };
+    let entries = read_metadata(path, "fmimic")?
+        .ok_or_else(|| metadata_error("no fmimic metadata record".into()))?;
+    DemoMetadata::from_entries(&entries).map_err(metadata_error)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -37,6 +37,9 @@ pub enum IngestError {
         log_time_ns: u64,
         reason: String,
     },
+    /// The recording's `fmimic` metadata record is missing or malformed.
+    #[error("{path}: metadata: {reason}")]
+    Metadata { path: PathBuf, reason: String },
     #[error("{path}: more than {limit} messages; refusing to read on")]
     TooManyMessages { path: PathBuf, limit: u64 },
 }

@@ -9,7 +9,8 @@ mod mcap_stream;
 
 pub use demo_frames::{ChannelMap, DepthBuffer, Frame, FrameReader, HAND_KEYPOINTS};
 pub use demo_metadata::{
-    DemoMetadata, ObjectDescription, ObjectPiece, PieceShape, parse_mask_labels, read_metadata,
+    DemoMetadata, ObjectDescription, ObjectPiece, PieceShape, parse_mask_labels,
+    read_demo_metadata, read_metadata,
 };
 pub use error::IngestError;
 pub use mcap_stream::{
