@@ -51,7 +51,7 @@ fn grounds_a_pick_and_place_demo() {
         roles,
         [
             (Phase::Grasp, "fruit", "gripper"),
-            (Phase::Manipulation, "fruit", "plate")
+            (Phase::Manipulation, "plate", "fruit")
         ]
     );
     for s in &demo.segments {

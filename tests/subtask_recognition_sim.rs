@@ -4,6 +4,7 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use fmimic_cloud::grounding::{VideoParsingParams, parse_video, recognize_subtasks};
+use fmimic_cloud::reasoner::OfflineReasoner;
 use fmimic_shared::model::Phase;
 
 /// (phase, master, slave) of one expected segment.
@@ -22,7 +23,7 @@ fn segments_of_sim_demos_have_the_right_phase_master_and_slave() {
             "put the fruit on the plate",
             &[
                 (Phase::Grasp, "fruit", "gripper"),
-                (Phase::Manipulation, "fruit", "plate"),
+                (Phase::Manipulation, "plate", "fruit"),
             ],
         ),
         (
@@ -30,7 +31,7 @@ fn segments_of_sim_demos_have_the_right_phase_master_and_slave() {
             "stack the small block on the large block",
             &[
                 (Phase::Grasp, "block", "gripper"),
-                (Phase::Manipulation, "block", "base_block"),
+                (Phase::Manipulation, "base_block", "block"),
             ],
         ),
     ];
@@ -50,7 +51,14 @@ fn segments_of_sim_demos_have_the_right_phase_master_and_slave() {
         };
         assert!(fmimic::sim::record(&request, &path).unwrap());
         let intervals = parse_video(&path, VideoParsingParams::default()).unwrap();
-        let labels = recognize_subtasks(&intervals, "gripper", Some(text), 3);
+        let labels = recognize_subtasks(
+            &intervals,
+            "gripper",
+            Some(text),
+            10.0,
+            &OfflineReasoner::default(),
+        )
+        .unwrap();
         let got: Vec<(Phase, &str, &str)> = labels
             .iter()
             .map(|l| (l.phase, l.master.as_str(), l.slave.as_str()))

@@ -34,6 +34,7 @@ POSE_FIELDS = frozenset(
         "object_from_keypoint",
         "master_keypoint_from_slave_keypoint",
         "object_from_region",
+        "region_from_grasp",
         "pose",
     }
 )

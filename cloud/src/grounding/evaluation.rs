@@ -10,9 +10,10 @@ use nalgebra::Isometry3;
 use serde::Serialize;
 
 use super::ground::{GroundingError, GroundingTimings};
-use super::subtask_recognition::{SubtaskLabel, recognize_subtasks};
+use super::subtask_recognition::{SubtaskLabel, subtask_request};
 use super::video_parsing::ContactInterval;
 use crate::ingest::{ChannelMap, FrameReader, IngestError, McapEvent, McapStream};
+use crate::reasoner::offline::label_contacts;
 
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
 pub struct Stats {
@@ -150,7 +151,7 @@ pub fn true_segments(
     contacts: &[ContactInterval],
     hand: &str,
     task_text: Option<&str>,
-    release_gap_frames: u64,
+    fps: f64,
 ) -> Vec<SubtaskLabel> {
     let ignored = ["table", "background"];
     let kept: Vec<ContactInterval> = contacts
@@ -159,7 +160,21 @@ pub fn true_segments(
         .filter(|c| c.a == hand || c.b == hand || c.begin_frame > 0)
         .cloned()
         .collect();
-    recognize_subtasks(&kept, hand, task_text, release_gap_frames)
+    // The true contacts labelled by the reference rule (the offline reasoner's), so that a
+    // score measures grounding, not a difference of convention.
+    let request = subtask_request(&kept, hand, task_text, fps);
+    label_contacts(&request)
+        .segments
+        .into_iter()
+        .map(|s| SubtaskLabel {
+            begin_frame: kept[s.contact].begin_frame,
+            end_frame: kept[s.contact].end_frame,
+            phase: s.phase,
+            master: s.master,
+            slave: s.slave,
+            text: s.text,
+        })
+        .collect()
 }
 
 /// (estimate, ground truth) pose pairs.
@@ -221,12 +236,11 @@ pub fn evaluate(
         }
     }
     let all: Vec<_> = object_pairs.values().flatten().copied().collect();
-    let gap = super::subtask_recognition::release_gap_frames(demo.fps);
     let expected = true_segments(
         &true_contacts(path, hand)?,
         hand,
         demo.task_text.as_deref(),
-        gap,
+        demo.fps,
     );
     let mut boundary = 0u64;
     let mut correct = expected.len() == demo.segments.len();

@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use fmimic_shared::geometry::GeometryError;
-use fmimic_shared::model::{ContentHash, GroundedDemo, Segment, TimedPose};
+use fmimic_shared::model::{ContentHash, EntityTrack, GroundedDemo, Segment, TimedPose};
 use fmimic_shared::reasoner::Reasoner;
 use fmimic_shared::validate::{SCHEMA_VERSION, Validate, ValidationError};
 use nalgebra::Isometry3;
@@ -18,7 +18,7 @@ use thiserror::Error;
 use super::interaction_estimation::{HandPoseError, gripper_in_camera};
 use super::object_model::ObjectModel;
 use super::object_pose_tracking::{ObjectTracker, TrackerParams};
-use super::subtask_recognition::{recognize_subtasks, release_gap_frames};
+use super::subtask_recognition::recognize_subtasks;
 use super::task_recognition::recognize_task;
 use super::video_parsing::{VideoParsingError, VideoParsingParams, parse_video};
 use crate::ingest::{ChannelMap, DemoMetadata, FrameReader, IngestError, read_demo_metadata};
@@ -152,8 +152,17 @@ pub fn ground(
 
     // Subtask recognition: phase, master, slave, text per segment.
     let t = Instant::now();
-    let gap = release_gap_frames(metadata.fps.unwrap_or(30.0));
-    let labels = recognize_subtasks(&intervals, &hand, task_text.as_deref(), gap);
+    let labels = recognize_subtasks(
+        &intervals,
+        &hand,
+        task_text.as_deref(),
+        metadata.fps.unwrap_or(30.0),
+        reasoner,
+    )
+    .map_err(|source| GroundingError::Reasoner {
+        path: path.to_owned(),
+        source,
+    })?;
     let subtask_recognition = t.elapsed().as_secs_f64();
 
     // Interaction estimation: ξ_G for every frame, ξ_O for the objects the segments involve.
@@ -254,6 +263,13 @@ pub fn ground(
             slave_in_camera: slice(object_tracks.get(&l.slave), l.begin_frame, l.end_frame),
         })
         .collect();
+    let to_track = |name: &str, track: &BTreeMap<u64, TimedPose>| EntityTrack {
+        name: name.to_owned(),
+        frames: track.keys().map(|&f| f as u32).collect(),
+        poses_in_camera: track.values().cloned().collect(),
+    };
+    let mut tracks = vec![to_track(&hand, &gripper_track)];
+    tracks.extend(object_tracks.iter().map(|(n, t)| to_track(n, t)));
     let demo = GroundedDemo {
         schema_version: SCHEMA_VERSION,
         source: file_hash(path)?,
@@ -263,6 +279,7 @@ pub fn ground(
         frames,
         world_from_camera,
         segments,
+        tracks,
     };
     demo.validate().map_err(|source| GroundingError::Invalid {
         path: path.to_owned(),

@@ -21,7 +21,7 @@ pub use interaction_estimation::{
 };
 pub use object_model::ObjectModel;
 pub use object_pose_tracking::{ObjectTracker, PoseError, PoseEstimate, TrackerParams, pose_error};
-pub use subtask_recognition::{SubtaskLabel, recognize_subtasks, release_gap_frames};
+pub use subtask_recognition::{SubtaskLabel, recognize_subtasks, subtask_request};
 pub use video_parsing::{
     ContactInterval, VideoParser, VideoParsingError, VideoParsingParams, contact_markers,
     parse_video,

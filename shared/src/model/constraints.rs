@@ -17,7 +17,10 @@ pub struct SemanticConstraint {
 
 /// One bounded grasp region (a task space region, Berenson et al. 2011): a frame on the object
 /// and per-axis bounds of translation (m) and rotation (roll, pitch, yaw; rad) around it,
-/// inside which a gripper frame satisfies the grasp constraint.
+/// inside which a gripper frame satisfies the grasp constraint. A grasp sampled from the region
+/// is `object_from_region · B(t, rpy) · region_from_grasp` with `t`, `rpy` inside the bounds —
+/// Berenson's T0_w · Bw · Tw_e, so that a region about an object's axis (a cup's wall) keeps
+/// the gripper's offset from the axis while it turns about it.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct GraspRegion {
@@ -27,6 +30,9 @@ pub struct GraspRegion {
     pub part: String,
     #[serde(with = "pose")]
     pub object_from_region: Isometry3<f64>,
+    /// Tw_e: the grasp frame in the region frame at zero displacement.
+    #[serde(with = "pose", default = "Isometry3::identity")]
+    pub region_from_grasp: Isometry3<f64>,
     /// `[lo, hi]` of x, y, z in the region frame, metres.
     pub translation_bounds_m: [[f64; 2]; 3],
     /// `[lo, hi]` of roll, pitch, yaw about the region frame's axes, radians.
@@ -63,10 +69,30 @@ impl Validate for SemanticConstraint {
     }
 }
 
+impl GraspRegion {
+    /// The grasp at normalised coordinates `u` ∈ [0, 1]⁶ of the bounds (translation x y z,
+    /// then roll pitch yaw; clamped): `object_from_region · T(t) · R(rpy) · region_from_grasp`.
+    pub fn grasp_at(&self, u: [f64; 6]) -> Isometry3<f64> {
+        let lerp = |b: [f64; 2], s: f64| b[0] + (b[1] - b[0]) * s.clamp(0.0, 1.0);
+        let t = nalgebra::Translation3::new(
+            lerp(self.translation_bounds_m[0], u[0]),
+            lerp(self.translation_bounds_m[1], u[1]),
+            lerp(self.translation_bounds_m[2], u[2]),
+        );
+        let r = nalgebra::UnitQuaternion::from_euler_angles(
+            lerp(self.rotation_bounds_rad[0], u[3]),
+            lerp(self.rotation_bounds_rad[1], u[4]),
+            lerp(self.rotation_bounds_rad[2], u[5]),
+        );
+        self.object_from_region * Isometry3::from_parts(t, r) * self.region_from_grasp
+    }
+}
+
 impl Validate for GraspRegion {
     fn validate(&self) -> Result<(), ValidationError> {
         v::text("part", &self.part, v::MAX_NAME_BYTES)?;
         v::pose("object_from_region", &self.object_from_region)?;
+        v::pose("region_from_grasp", &self.region_from_grasp)?;
         let bounded = |field: &str, b: &[[f64; 2]; 3], max: f64| -> Result<(), ValidationError> {
             for (axis, [lo, hi]) in b.iter().enumerate() {
                 let f = format!("{field}[{axis}]");

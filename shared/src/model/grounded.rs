@@ -3,7 +3,7 @@
 use nalgebra::Isometry3;
 use serde::{Deserialize, Serialize};
 
-use super::{ContentHash, Segment, TaskObject, pose};
+use super::{ContentHash, Segment, TaskObject, TimedPose, pose};
 use crate::validate::{self as v, Validate, ValidationError};
 
 /// One grounded demo recording.
@@ -24,6 +24,65 @@ pub struct GroundedDemo {
     #[serde(with = "pose::option")]
     pub world_from_camera: Option<Isometry3<f64>>,
     pub segments: Vec<Segment>,
+    /// Whole-demo pose tracks in the camera frame: the gripper (named by the demonstrator
+    /// entity) and every tracked object. Segments carry their own slices; the learner needs
+    /// the motion before a contact too (the pre-contact direction z_s).
+    #[serde(default)]
+    pub tracks: Vec<EntityTrack>,
+}
+
+/// One entity's poses over the demo, frame by frame (frames where it was not found are absent).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EntityTrack {
+    pub name: String,
+    pub frames: Vec<u32>,
+    pub poses_in_camera: Vec<TimedPose>,
+}
+
+impl EntityTrack {
+    /// The pose at `frame`, if tracked there.
+    pub fn at(&self, frame: u32) -> Option<&TimedPose> {
+        self.frames
+            .binary_search(&frame)
+            .ok()
+            .map(|i| &self.poses_in_camera[i])
+    }
+
+    /// The tracked frame nearest `frame` at or before it.
+    pub fn at_or_before(&self, frame: u32) -> Option<(u32, &TimedPose)> {
+        let i = self.frames.partition_point(|&f| f <= frame);
+        (i > 0).then(|| (self.frames[i - 1], &self.poses_in_camera[i - 1]))
+    }
+}
+
+impl GroundedDemo {
+    pub fn track(&self, name: &str) -> Option<&EntityTrack> {
+        self.tracks.iter().find(|t| t.name == name)
+    }
+}
+
+impl Validate for EntityTrack {
+    fn validate(&self) -> Result<(), ValidationError> {
+        v::name("name", &self.name)?;
+        if self.frames.len() != self.poses_in_camera.len() {
+            return Err(ValidationError::Invalid {
+                field: "frames".into(),
+                reason: format!(
+                    "{} frames for {} poses",
+                    self.frames.len(),
+                    self.poses_in_camera.len()
+                ),
+            });
+        }
+        if self.frames.windows(2).any(|w| w[1] <= w[0]) {
+            return Err(ValidationError::Invalid {
+                field: "frames".into(),
+                reason: "frames must increase".into(),
+            });
+        }
+        v::each("poses_in_camera", &self.poses_in_camera, v::MAX_ITEMS)
+    }
 }
 
 impl Validate for GroundedDemo {
@@ -42,6 +101,7 @@ impl Validate for GroundedDemo {
             v::pose("world_from_camera", p)?;
         }
         v::each("segments", &self.segments, 10_000)?;
+        v::each("tracks", &self.tracks, 1024)?;
         if let Some(s) = self
             .segments
             .iter()

@@ -16,7 +16,7 @@ mod segment;
 mod skill;
 
 pub use constraints::{GraspRegion, ProgramLanguage, SemanticConstraint, SkillProgram};
-pub use grounded::GroundedDemo;
+pub use grounded::{EntityTrack, GroundedDemo};
 pub use hash::ContentHash;
 pub use keypoints::{Interaction, KeypointFrame, TimedPose, Waypoint};
 pub use object::{MAX_MESH_VERTICES, ObjectMesh, ObjectProperties};

@@ -43,6 +43,16 @@ pub struct SkillContent {
     pub high_precision: bool,
     /// Content hashes of the demo recordings the skill was learned from.
     pub source_demos: Vec<ContentHash>,
+    /// Whether the gripper opens when the motion is done (the demonstrator let go).
+    #[serde(default)]
+    pub release_after: bool,
+    /// Mean distance of the program's waypoints from each demo's, run on that demo's objects
+    /// (metres), when the program was accepted.
+    #[serde(default)]
+    pub reproduction_error_m: Option<f64>,
+    /// Why the reasoner's programs were rejected, when no program was accepted.
+    #[serde(default)]
+    pub program_error: Option<String>,
 }
 
 /// Outcome of a simulation validation job attached to a skill version.
@@ -111,7 +121,14 @@ impl Validate for SkillContent {
         if let Some(p) = &self.program {
             p.validate().map_err(|e| v::prefix("program", e))?;
         }
-        v::each("source_demos", &self.source_demos, 1024)
+        v::each("source_demos", &self.source_demos, 1024)?;
+        if let Some(e) = self.reproduction_error_m {
+            v::in_range("reproduction_error_m", e, 0.0, 10.0)?;
+        }
+        if let Some(e) = &self.program_error {
+            v::text("program_error", e, v::MAX_TEXT_BYTES)?;
+        }
+        Ok(())
     }
 }
 

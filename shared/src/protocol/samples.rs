@@ -135,6 +135,7 @@ fn skill() -> Skill {
             group: 0,
             part: "handle".into(),
             object_from_region: pose(0.05, 0.0, 0.05, 0.0),
+            region_from_grasp: pose(0.0, 0.0, 0.01, 0.0),
             translation_bounds_m: [[-0.01, 0.01], [0.0, 0.0], [-0.02, 0.02]],
             rotation_bounds_rad: [[0.0, 0.0], [-0.2, 0.2], [0.0, 0.0]],
         }],
@@ -145,6 +146,9 @@ fn skill() -> Skill {
         }),
         high_precision: false,
         source_demos: vec![ContentHash::of_bytes(b"demo")],
+        release_after: true,
+        reproduction_error_m: Some(0.0012),
+        program_error: None,
     };
     let mut s = Skill::new_candidate("pour_cup_to_bowl".into(), 2, 1_700_000_000_000, content);
     s.validation = Some(ValidationSummary {

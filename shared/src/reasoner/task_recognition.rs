@@ -1,10 +1,7 @@
-//! The reasoner: one trait for every place the paper asks a VLM (DESIGN.md "Reasoner"). Each
-//! call takes what the paper's prompt would carry, as values, and answers with validated
-//! values. Backends live where their dependencies do (the offline reasoner in the cloud
-//! crate). So far: task recognition; the learner's calls join as they are built.
+//! Task recognition (paper "Task recognition", eq. for T_t, T_o): keyframes 𝒦 and their
+//! detections T_d in, the task instruction T_t and task objects T_o with relations out.
 
 use serde::{Deserialize, Serialize};
-use thiserror::Error;
 
 use crate::model::TaskObject;
 
@@ -37,26 +34,4 @@ pub struct TaskRecognitionRequest {
 pub struct TaskRecognition {
     pub task_text: String,
     pub objects: Vec<TaskObject>,
-}
-
-#[derive(Debug, Clone, PartialEq, Error)]
-pub enum ReasonerError {
-    /// The backend cannot answer without this input (the offline reasoner needs the task text).
-    #[error("{call}: missing input: {what}")]
-    MissingInput {
-        call: &'static str,
-        what: &'static str,
-    },
-    /// An answer that does not satisfy the call's schema.
-    #[error("{call}: invalid answer: {reason}")]
-    InvalidAnswer { call: &'static str, reason: String },
-}
-
-/// Every VLM call of the method.
-pub trait Reasoner {
-    /// T_t and T_o from keyframes and detections.
-    fn recognize_task(
-        &self,
-        request: &TaskRecognitionRequest,
-    ) -> Result<TaskRecognition, ReasonerError>;
 }

@@ -1,6 +1,4 @@
-//! The offline reasoner (deterministic, no network): answers from geometry and the given text.
-//!
-//! Task recognition: T_t is the given instruction (from the user or the recording — without
+//! Offline task recognition: T_t is the given instruction (from the user or the recording — without
 //! one it refuses rather than invent a task); T_o are the detections with spatial relations
 //! computed from their 3-D bounds in a z-up frame:
 //! - A **in** B: A's footprint centre inside B's footprint, A's bottom more than 5 mm below B's
@@ -11,24 +9,9 @@
 //! Without a world frame (no camera pose), "up" is unknown and only "near" is reported.
 
 use fmimic_shared::model::{Relation, RelationKind, TaskObject};
-use fmimic_shared::reasoner::{
-    Detection, Reasoner, ReasonerError, TaskRecognition, TaskRecognitionRequest,
-};
+use fmimic_shared::reasoner::{Detection, ReasonerError, TaskRecognition, TaskRecognitionRequest};
 
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct OfflineReasoner {
-    pub contact_m: f64,
-    pub near_m: f64,
-}
-
-impl Default for OfflineReasoner {
-    fn default() -> Self {
-        Self {
-            contact_m: 0.02,
-            near_m: 0.05,
-        }
-    }
-}
+use super::OfflineReasoner;
 
 fn footprint_contains(outer: &Detection, x: f64, y: f64) -> bool {
     (outer.min[0]..=outer.max[0]).contains(&x) && (outer.min[1]..=outer.max[1]).contains(&y)
@@ -70,8 +53,8 @@ impl OfflineReasoner {
     }
 }
 
-impl Reasoner for OfflineReasoner {
-    fn recognize_task(
+impl OfflineReasoner {
+    pub(super) fn task_recognition(
         &self,
         request: &TaskRecognitionRequest,
     ) -> Result<TaskRecognition, ReasonerError> {
@@ -109,6 +92,7 @@ impl Reasoner for OfflineReasoner {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use fmimic_shared::reasoner::Reasoner;
 
     fn det(label: &str, min: [f64; 3], max: [f64; 3]) -> Detection {
         Detection {
