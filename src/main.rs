@@ -72,6 +72,9 @@ enum Command {
         /// Print JSON instead of a table.
         #[arg(long)]
         json: bool,
+        /// Channel map: a TOML file, or a preset name (sim, realsense, orbbec).
+        #[arg(long, value_name = "FILE")]
+        channels: Option<PathBuf>,
     },
     /// Wire messages: list types, write samples, decode captured bytes to JSON.
     Msg {
@@ -231,38 +234,12 @@ fn run(cli: Cli) -> Result<ExitCode> {
             println!("stored {}", out.display());
             Ok(ExitCode::SUCCESS)
         }
-        Command::Inspect { file, json } => {
-            let summary = fmimic_cloud::ingest::summarize(&file)?;
-            if json {
-                println!("{}", serde_json::to_string_pretty(&summary)?);
-                return Ok(ExitCode::SUCCESS);
-            }
-            let span_s = match (summary.first_log_time_ns, summary.last_log_time_ns) {
-                (Some(a), Some(b)) => (b - a) as f64 * 1e-9,
-                _ => 0.0,
-            };
-            println!(
-                "{}: {} messages over {span_s:.2} s",
-                file.display(),
-                summary.messages
-            );
-            println!(
-                "{:<24} {:>8}  {:<10} schema",
-                "topic", "messages", "encoding"
-            );
-            for c in &summary.channels {
-                let schema = match (&c.schema_name, &c.schema_encoding) {
-                    (Some(n), Some(e)) => format!("{n} ({e})"),
-                    _ => "-".to_owned(),
-                };
-                println!(
-                    "{:<24} {:>8}  {:<10} {schema}",
-                    c.topic, c.messages, c.message_encoding
-                );
-            }
-            for name in summary.metadata.keys() {
-                println!("metadata: {name}");
-            }
+        Command::Inspect {
+            file,
+            json,
+            channels,
+        } => {
+            fmimic::inspect::run(&file, channels.as_deref(), json)?;
             Ok(ExitCode::SUCCESS)
         }
     }

@@ -585,6 +585,7 @@ mod tests {
             )
             .unwrap(),
             depth: DepthBuffer::Millimetres(vec![1000; 8]),
+            color: None,
             mask: Some(mask),
             world_from_camera: None,
             camera_from_gripper: Some(nalgebra::Isometry3::translation(x_m, 0.0, 0.0)),

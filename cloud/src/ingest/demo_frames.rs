@@ -1,9 +1,15 @@
 //! Frames of a demo, assembled from the camera channels as they stream past: one [`Frame`]
-//! per timestamp with depth, calibration and, when recorded, the instance mask, camera pose,
-//! gripper pose and width or hand keypoints, and the ground truth. Colour is not decoded here.
-//! Memory stays one frame deep.
+//! per timestamp with depth, calibration and, when recorded, the colour image, instance mask,
+//! camera pose, gripper pose and width or hand keypoints, and the ground truth. Memory stays
+//! `sync_window` frames deep (one for the sim's recordings).
+//!
+//! Bad input is an [`IngestError`] naming the channel and the frame (index and time): a
+//! missing calibration, an unknown encoding, a depth or mask whose size is not the
+//! calibration's, a non-finite pose, an image over the [`IngestLimits`], a recording without
+//! a single depth frame. A mask with no labelled pixel is a valid frame whose object set is
+//! empty (everything may leave the view); steps that need an object then say so.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, VecDeque};
 use std::fs::File;
 use std::path::{Path, PathBuf};
 
@@ -13,39 +19,13 @@ use fmimic_shared::geometry::{
 };
 use nalgebra::{Isometry3, Point3, Quaternion, Translation3, UnitQuaternion};
 
+use super::channel_map::{ChannelMap, FrameSync};
 use super::error::IngestError;
-use super::foxglove::{CameraCalibration, Fields, PoseInFrame, ProtobufDecoder, RawImage};
+use super::foxglove::CameraCalibration;
+use super::image_decode::{ColorImage, color_from_compressed, depth_mm_from_compressed};
+use super::limits::IngestLimits;
 use super::mcap_stream::{ChannelInfo, McapEvent, McapStream};
-
-/// Which topics hold what (the sim's names by default; a ROS bag maps its own).
-#[derive(Debug, Clone, PartialEq)]
-pub struct ChannelMap {
-    pub depth: String,
-    pub calibration: String,
-    pub mask: String,
-    pub camera_pose: String,
-    pub gripper_pose: String,
-    pub gripper_width: String,
-    pub hand_keypoints: String,
-    pub gt_objects: String,
-    pub gt_gripper: String,
-}
-
-impl Default for ChannelMap {
-    fn default() -> Self {
-        Self {
-            depth: "/camera/depth".into(),
-            calibration: "/camera/calibration".into(),
-            mask: "/camera/mask".into(),
-            camera_pose: "/camera/pose".into(),
-            gripper_pose: "/gripper/pose".into(),
-            gripper_width: "/gripper/width".into(),
-            hand_keypoints: "/hand/keypoints".into(),
-            gt_objects: "/gt/objects".into(),
-            gt_gripper: "/gt/gripper".into(),
-        }
-    }
-}
+use super::message_decode::{ChannelDecoder, Decoded};
 
 /// Depth of one frame.
 #[derive(Debug, Clone, PartialEq)]
@@ -89,13 +69,19 @@ const MAX_NEGATIVE_WIDTH_M: f64 = 0.001;
 /// Number of hand keypoints (MediaPipe order: 0 wrist, 4 thumb tip, 8 index tip).
 pub const HAND_KEYPOINTS: usize = 21;
 
-/// One frame: everything stamped with the same log time.
+/// Most topics listed in a "no frames" error.
+const LISTED_TOPICS: usize = 12;
+
+/// One frame: everything stamped with the same time.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Frame {
     pub index: u64,
     pub log_time_ns: u64,
     pub intrinsics: PinholeIntrinsics,
     pub depth: DepthBuffer,
+    /// The colour image as rgb8, when the recording has one (and the reader decodes colour).
+    /// The sim's colour shares the depth camera; a driver's may have its own size.
+    pub color: Option<ColorImage>,
     pub mask: Option<Vec<u16>>,
     /// The camera's pose; a static camera's single message carries over to every frame.
     pub world_from_camera: Option<Isometry3<f64>>,
@@ -109,12 +95,21 @@ pub struct Frame {
     pub gt_camera_from_gripper: Option<Isometry3<f64>>,
 }
 
+/// An image of the frame being assembled, with the topic it came from (for size errors).
+#[derive(Debug)]
+struct Sized<T> {
+    width: u32,
+    height: u32,
+    topic: String,
+    value: T,
+}
+
 #[derive(Default)]
 struct Partial {
-    log_time_ns: u64,
     calibration: Option<CameraCalibration>,
-    depth: Option<DepthBuffer>,
-    mask: Option<Vec<u16>>,
+    depth: Option<Sized<DepthBuffer>>,
+    color: Option<ColorImage>,
+    mask: Option<Sized<Vec<u16>>>,
     camera_pose: Option<Isometry3<f64>>,
     gripper_pose: Option<Isometry3<f64>>,
     gripper_width_m: Option<f64>,
@@ -123,17 +118,39 @@ struct Partial {
     gt_gripper: Option<Isometry3<f64>>,
 }
 
+/// What a topic carries, per the channel map.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Role {
+    Color,
+    Depth,
+    Calibration,
+    Mask,
+    CameraPose,
+    GripperPose,
+    GripperWidth,
+    HandKeypoints,
+    GtObjects,
+    GtGripper,
+}
+
 /// Streams [`Frame`]s from a recording.
 pub struct FrameReader {
     path: PathBuf,
     stream: McapStream<File>,
     map: ChannelMap,
-    decoders: BTreeMap<u16, ProtobufDecoder>,
-    partial: Option<Partial>,
+    limits: IngestLimits,
+    decoders: BTreeMap<u16, ChannelDecoder>,
+    /// Frames being assembled, by stamp (at most `map.sync_window`).
+    pending: BTreeMap<u64, Partial>,
+    ready: VecDeque<Result<Frame, IngestError>>,
+    /// Stamp of the last frame closed: later messages must be newer.
+    closed_through: Option<u64>,
     last_calibration: Option<CameraCalibration>,
     last_camera_pose: Option<Isometry3<f64>>,
     index: u64,
+    late_messages: u64,
     read_gt: bool,
+    decode_color: bool,
     done: bool,
 }
 
@@ -144,30 +161,6 @@ impl std::fmt::Debug for FrameReader {
             .field("index", &self.index)
             .finish()
     }
-}
-
-fn le_u16(data: &[u8], width: usize, height: usize, step: usize) -> Vec<u16> {
-    let mut out = Vec::with_capacity(width * height);
-    for row in data.chunks_exact(step).take(height) {
-        out.extend(
-            row[..2 * width]
-                .chunks_exact(2)
-                .map(|b| u16::from_le_bytes([b[0], b[1]])),
-        );
-    }
-    out
-}
-
-fn le_f32(data: &[u8], width: usize, height: usize, step: usize) -> Vec<f32> {
-    let mut out = Vec::with_capacity(width * height);
-    for row in data.chunks_exact(step).take(height) {
-        out.extend(
-            row[..4 * width]
-                .chunks_exact(4)
-                .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])),
-        );
-    }
-    out
 }
 
 /// A `{"position": [x, y, z], "orientation": [w, x, y, z]}` pose of the JSON channels.
@@ -181,40 +174,62 @@ fn json_pose(v: &serde_json::Value) -> Option<Isometry3<f64>> {
         .then(|| Isometry3::from_parts(t, UnitQuaternion::from_quaternion(q)))
 }
 
-/// What a topic carries, per the channel map.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum Role {
-    Depth,
-    Calibration,
-    Mask,
-    CameraPose,
-    GripperPose,
-    GripperWidth,
-    HandKeypoints,
-    GtObjects,
-    GtGripper,
+/// A message's content, decoded but not yet placed in a frame.
+enum Content {
+    Decoded(Decoded),
+    Json(serde_json::Value),
 }
 
 impl FrameReader {
     /// Opens a recording. With `read_gt`, frames carry the `/gt/…` poses (evaluation only).
     pub fn open(path: &Path, map: ChannelMap, read_gt: bool) -> Result<Self, IngestError> {
+        Self::open_with_limits(path, map, read_gt, IngestLimits::default())
+    }
+
+    /// [`FrameReader::open`] under other bounds.
+    pub fn open_with_limits(
+        path: &Path,
+        map: ChannelMap,
+        read_gt: bool,
+        limits: IngestLimits,
+    ) -> Result<Self, IngestError> {
         Ok(Self {
             path: path.to_owned(),
-            stream: McapStream::open(path)?,
+            stream: McapStream::open_with_limits(path, limits)?,
             map,
+            limits,
             decoders: BTreeMap::new(),
-            partial: None,
+            pending: BTreeMap::new(),
+            ready: VecDeque::new(),
+            closed_through: None,
             last_calibration: None,
             last_camera_pose: None,
             index: 0,
+            late_messages: 0,
             read_gt,
+            decode_color: true,
             done: false,
         })
     }
 
+    /// Frames without colour (`Frame::color` stays `None`; nothing is decoded for it).
+    pub fn without_color(mut self) -> Self {
+        self.decode_color = false;
+        self
+    }
+
+    /// Messages dropped because they came after their frame was closed (`header_stamp` sync).
+    pub fn late_messages(&self) -> u64 {
+        self.late_messages
+    }
+
     fn role(&self, topic: &str) -> Option<Role> {
+        if topic.is_empty() {
+            return None;
+        }
         let m = &self.map;
         let role = [
+            (&m.color, Role::Color),
             (&m.depth, Role::Depth),
             (&m.calibration, Role::Calibration),
             (&m.mask, Role::Mask),
@@ -228,36 +243,66 @@ impl FrameReader {
         .into_iter()
         .find(|(t, _)| t.as_str() == topic)
         .map(|(_, r)| r)?;
-        let gt = matches!(role, Role::GtObjects | Role::GtGripper);
-        (!gt || self.read_gt).then_some(role)
+        match role {
+            Role::GtObjects | Role::GtGripper if !self.read_gt => None,
+            Role::Color if !self.decode_color => None,
+            _ => Some(role),
+        }
     }
 
-    fn message_error(&self, topic: &str, log_time_ns: u64, reason: String) -> IngestError {
+    fn message_error(&self, topic: &str, stamp_ns: u64, reason: String) -> IngestError {
         IngestError::Message {
             path: self.path.clone(),
             topic: topic.to_owned(),
             index: self.index,
-            log_time_ns,
+            log_time_ns: stamp_ns,
             reason,
         }
     }
 
-    fn finish_partial(&mut self, p: Partial) -> Option<Result<Frame, IngestError>> {
+    /// Closes the frame of `stamp`: a frame if it has depth (checked against the calibration).
+    fn finish_partial(&mut self, stamp: u64, p: Partial) -> Option<Result<Frame, IngestError>> {
+        self.closed_through = Some(stamp);
         if p.calibration.is_some() {
             self.last_calibration.clone_from(&p.calibration);
         }
         if p.camera_pose.is_some() {
             self.last_camera_pose = p.camera_pose;
         }
-        let depth = p.depth?; // a timestamp without depth (e.g. a lone pose) is no frame
+        let depth = p.depth?; // a stamp without depth (e.g. a lone pose) is no frame
+        let calibration_topic = self.map.calibration.clone();
         let Some(calibration) = self.last_calibration.clone() else {
-            let topic = self.map.calibration.clone();
             return Some(Err(self.message_error(
-                &topic,
-                p.log_time_ns,
-                "no camera calibration before this frame".into(),
+                &calibration_topic,
+                stamp,
+                format!(
+                    "no camera calibration before this frame (depth on {})",
+                    depth.topic
+                ),
             )));
         };
+        if (depth.width, depth.height) != (calibration.width, calibration.height) {
+            return Some(Err(self.message_error(
+                &depth.topic,
+                stamp,
+                format!(
+                    "depth image {}x{} but calibration {}x{}",
+                    depth.width, depth.height, calibration.width, calibration.height
+                ),
+            )));
+        }
+        if let Some(mask) = &p.mask
+            && (mask.width, mask.height) != (depth.width, depth.height)
+        {
+            return Some(Err(self.message_error(
+                &mask.topic,
+                stamp,
+                format!(
+                    "mask {}x{} but depth {}x{}",
+                    mask.width, mask.height, depth.width, depth.height
+                ),
+            )));
+        }
         let k = calibration.k;
         let intrinsics = match PinholeIntrinsics::new(
             k[0],
@@ -269,20 +314,20 @@ impl FrameReader {
         ) {
             Ok(i) => i,
             Err(e) => {
-                let topic = self.map.calibration.clone();
                 return Some(Err(self.message_error(
-                    &topic,
-                    p.log_time_ns,
+                    &calibration_topic,
+                    stamp,
                     e.to_string(),
                 )));
             }
         };
         let frame = Frame {
             index: self.index,
-            log_time_ns: p.log_time_ns,
+            log_time_ns: stamp,
             intrinsics,
-            depth,
-            mask: p.mask,
+            depth: depth.value,
+            color: p.color,
+            mask: p.mask.map(|m| m.value),
             world_from_camera: self.last_camera_pose,
             camera_from_gripper: p.gripper_pose,
             gripper_width_m: p.gripper_width_m,
@@ -294,128 +339,222 @@ impl FrameReader {
         Some(Ok(frame))
     }
 
-    fn fields(
+    /// Decodes a message of a role (the decoder of its channel is built on first use).
+    fn decode(
         &mut self,
+        role: Role,
         channel: &ChannelInfo,
-        t: u64,
+        log_time_ns: u64,
         data: &[u8],
-    ) -> Result<Fields, IngestError> {
+    ) -> Result<Content, IngestError> {
         let topic = channel.topic.as_str();
-        if !self.decoders.contains_key(&channel.channel_id) {
-            let Some(schema) = &channel.schema else {
+        if matches!(
+            role,
+            Role::GripperWidth | Role::HandKeypoints | Role::GtObjects | Role::GtGripper
+        ) {
+            if channel.message_encoding != "json" {
                 return Err(self.message_error(
                     topic,
-                    t,
-                    "protobuf channel without a schema".into(),
+                    log_time_ns,
+                    format!(
+                        "message encoding {:?}, expected json",
+                        channel.message_encoding
+                    ),
                 ));
-            };
-            let d = ProtobufDecoder::new(schema).map_err(|reason| IngestError::Schema {
+            }
+            return serde_json::from_slice(data)
+                .map(Content::Json)
+                .map_err(|e| self.message_error(topic, log_time_ns, format!("bad JSON: {e}")));
+        }
+        if !self.decoders.contains_key(&channel.channel_id) {
+            let d = ChannelDecoder::new(channel).map_err(|reason| IngestError::Schema {
                 path: self.path.clone(),
                 topic: topic.to_owned(),
-                schema: schema.name.clone(),
+                schema: channel
+                    .schema
+                    .as_ref()
+                    .map_or_else(|| "(none)".to_owned(), |s| s.name.clone()),
                 reason,
             })?;
             self.decoders.insert(channel.channel_id, d);
         }
         self.decoders[&channel.channel_id]
             .decode(data)
-            .map_err(|r| self.message_error(topic, t, r))
+            .map(Content::Decoded)
+            .map_err(|r| self.message_error(topic, log_time_ns, r))
     }
 
-    fn json(&self, topic: &str, t: u64, data: &[u8]) -> Result<serde_json::Value, IngestError> {
-        serde_json::from_slice(data)
-            .map_err(|e| self.message_error(topic, t, format!("bad JSON: {e}")))
+    /// The stamp that places a message in its frame.
+    fn stamp(&self, content: &Content, log_time_ns: u64) -> u64 {
+        match (self.map.sync, content) {
+            (FrameSync::LogTime, _) => log_time_ns,
+            (FrameSync::HeaderStamp, Content::Decoded(d)) => d.stamp_ns(),
+            (FrameSync::HeaderStamp, Content::Json(v)) => v
+                .get("timestamp_ns")
+                .and_then(serde_json::Value::as_u64)
+                .unwrap_or(log_time_ns),
+        }
     }
 
-    /// Takes one message into the frame being assembled.
+    /// The pending frame a message of `stamp` joins (created if need be); `None` if it is late.
+    fn slot(&mut self, topic: &str, stamp: u64) -> Result<Option<u64>, IngestError> {
+        if self.closed_through.is_some_and(|c| stamp <= c) {
+            if self.map.sync == FrameSync::LogTime {
+                let reason = format!(
+                    "log time goes back to {stamp} ns after frames up to {} ns",
+                    self.closed_through.unwrap_or(0)
+                );
+                return Err(self.message_error(topic, stamp, reason));
+            }
+            self.late_messages += 1;
+            return Ok(None);
+        }
+        if self.pending.contains_key(&stamp) {
+            return Ok(Some(stamp));
+        }
+        let tolerance = self.map.sync_tolerance_ns;
+        let nearest = self
+            .pending
+            .keys()
+            .map(|&k| (k.abs_diff(stamp), k))
+            .filter(|&(d, _)| d <= tolerance)
+            .min()
+            .map(|(_, k)| k);
+        if let Some(k) = nearest {
+            return Ok(Some(k));
+        }
+        if self.pending.len() >= self.map.sync_window
+            && self
+                .pending
+                .keys()
+                .next()
+                .is_some_and(|&first| stamp < first)
+        {
+            self.late_messages += 1;
+            return Ok(None);
+        }
+        self.pending.insert(stamp, Partial::default());
+        // Close the oldest frames beyond the window (before filling the new one, so errors
+        // name the right frame).
+        while self.pending.len() > self.map.sync_window {
+            let Some((k, p)) = self.pending.pop_first() else {
+                break;
+            };
+            if let Some(frame) = self.finish_partial(k, p) {
+                self.ready.push_back(Ok(frame?));
+            }
+        }
+        Ok(Some(stamp))
+    }
+
+    /// Takes one decoded message into the frame being assembled.
     fn absorb(
         &mut self,
         role: Role,
-        channel: &ChannelInfo,
-        t: u64,
-        data: &[u8],
+        topic: &str,
+        stamp: u64,
+        content: Content,
     ) -> Result<(), IngestError> {
-        let topic = channel.topic.as_str();
-        let bad = |me: &Self, reason: String| me.message_error(topic, t, reason);
-        match role {
-            Role::Depth | Role::Mask => {
-                let f = self.fields(channel, t, data)?;
-                let img = RawImage::from_fields(&f).map_err(|r| bad(self, r))?;
-                let (w, h, step) = (img.width as usize, img.height as usize, img.step as usize);
-                let encoding = img.encoding.as_str();
-                let partial = self.partial.get_or_insert_with(Partial::default);
-                match (role, encoding) {
-                    (Role::Depth, "16UC1" | "mono16") => {
-                        partial.depth =
-                            Some(DepthBuffer::Millimetres(le_u16(&img.data, w, h, step)))
-                    }
-                    (Role::Depth, "32FC1") => {
-                        partial.depth = Some(DepthBuffer::Metres(le_f32(&img.data, w, h, step)))
-                    }
-                    (Role::Mask, "16UC1" | "mono16") => {
-                        partial.mask = Some(le_u16(&img.data, w, h, step))
-                    }
-                    (Role::Depth, other) => {
-                        return Err(bad(
-                            self,
-                            format!("depth encoding {other:?} is neither 16UC1 nor 32FC1"),
-                        ));
-                    }
-                    (_, other) => {
-                        return Err(bad(self, format!("mask encoding {other:?} is not 16UC1")));
-                    }
-                }
+        let (path, index) = (self.path.clone(), self.index);
+        let bad = |reason: String| IngestError::Message {
+            path: path.clone(),
+            topic: topic.to_owned(),
+            index,
+            log_time_ns: stamp,
+            reason,
+        };
+        let limits = self.limits;
+        let Some(p) = self.pending.get_mut(&stamp) else {
+            return Ok(());
+        };
+        match (role, content) {
+            (Role::Color, Content::Decoded(Decoded::Raw(img))) => {
+                let color = img.pixels().to_rgb8(&limits);
+                p.color = Some(color.map_err(&bad)?);
             }
-            Role::Calibration => {
-                let f = self.fields(channel, t, data)?;
-                let c = CameraCalibration::from_fields(&f).map_err(|r| bad(self, r))?;
-                self.partial
-                    .get_or_insert_with(Partial::default)
-                    .calibration = Some(c);
+            (Role::Color, Content::Decoded(Decoded::Compressed(img))) => {
+                let color = color_from_compressed(&img.format, &img.data, &limits);
+                p.color = Some(color.map_err(&bad)?);
             }
-            Role::CameraPose | Role::GripperPose => {
-                let f = self.fields(channel, t, data)?;
-                let p = PoseInFrame::from_fields(&f).map_err(|r| bad(self, r))?;
-                let (expected, slot) = match role {
-                    Role::CameraPose => (
-                        "world",
-                        &mut self
-                            .partial
-                            .get_or_insert_with(Partial::default)
-                            .camera_pose,
-                    ),
-                    _ => (
-                        "camera",
-                        &mut self
-                            .partial
-                            .get_or_insert_with(Partial::default)
-                            .gripper_pose,
-                    ),
+            (Role::Depth, Content::Decoded(Decoded::Raw(img))) => {
+                let pixels = img.pixels();
+                let value = match img.encoding.as_str() {
+                    "16UC1" | "mono16" => pixels.to_u16(&limits).map(DepthBuffer::Millimetres),
+                    "32FC1" => pixels.to_f32(&limits).map(DepthBuffer::Metres),
+                    other => Err(format!(
+                        "depth encoding {other:?} is neither 16UC1 nor 32FC1"
+                    )),
                 };
-                if p.frame_id != expected {
-                    return Err(bad(
-                        self,
-                        format!("pose in frame {:?}, expected {expected:?}", p.frame_id),
-                    ));
-                }
-                *slot = Some(p.pose);
+                p.depth = Some(Sized {
+                    width: img.width,
+                    height: img.height,
+                    topic: topic.to_owned(),
+                    value: value.map_err(&bad)?,
+                });
             }
-            Role::GripperWidth => {
-                let v = self.json(topic, t, data)?;
+            (Role::Depth, Content::Decoded(Decoded::Compressed(img))) => {
+                let (width, height, mm) = depth_mm_from_compressed(&img.format, &img.data, &limits)
+                    .map_err(|r| bad(format!("depth: {r}")))?;
+                p.depth = Some(Sized {
+                    width,
+                    height,
+                    topic: topic.to_owned(),
+                    value: DepthBuffer::Millimetres(mm),
+                });
+            }
+            (Role::Mask, Content::Decoded(Decoded::Raw(img))) => {
+                if !matches!(img.encoding.as_str(), "16UC1" | "mono16") {
+                    return Err(bad(format!(
+                        "mask encoding {:?} is not 16UC1",
+                        img.encoding
+                    )));
+                }
+                let ids = img.pixels().to_u16(&limits).map_err(&bad)?;
+                p.mask = Some(Sized {
+                    width: img.width,
+                    height: img.height,
+                    topic: topic.to_owned(),
+                    value: ids,
+                });
+            }
+            (Role::Mask, Content::Decoded(Decoded::Compressed(img))) => {
+                let (width, height, ids) =
+                    depth_mm_from_compressed(&img.format, &img.data, &limits)
+                        .map_err(|r| bad(format!("mask: {r}")))?;
+                p.mask = Some(Sized {
+                    width,
+                    height,
+                    topic: topic.to_owned(),
+                    value: ids,
+                });
+            }
+            (Role::Calibration, Content::Decoded(Decoded::Calibration(c))) => {
+                p.calibration = Some(c);
+            }
+            (Role::CameraPose | Role::GripperPose, Content::Decoded(Decoded::Pose(pose))) => {
+                let (expected, slot) = match role {
+                    Role::CameraPose => (&self.map.camera_pose_frame, &mut p.camera_pose),
+                    _ => (&self.map.gripper_pose_frame, &mut p.gripper_pose),
+                };
+                if !expected.is_empty() && pose.frame_id != *expected {
+                    let reason =
+                        format!("pose in frame {:?}, expected {expected:?}", pose.frame_id);
+                    return Err(bad(reason));
+                }
+                *slot = Some(pose.pose);
+            }
+            (Role::GripperWidth, Content::Json(v)) => {
                 let w = v
                     .get("width_m")
                     .and_then(serde_json::Value::as_f64)
                     .filter(|w| w.is_finite() && *w >= -MAX_NEGATIVE_WIDTH_M);
                 // Finger joints settle a hair past closed: a width down to −1 mm reads as 0.
-                let w = w
-                    .ok_or_else(|| bad(self, "no finite width_m ≥ −1 mm".into()))?
-                    .max(0.0);
-                self.partial
-                    .get_or_insert_with(Partial::default)
-                    .gripper_width_m = Some(w);
+                let Some(w) = w else {
+                    return Err(bad("no finite width_m ≥ −1 mm".into()));
+                };
+                p.gripper_width_m = Some(w.max(0.0));
             }
-            Role::HandKeypoints => {
-                let v = self.json(topic, t, data)?;
+            (Role::HandKeypoints, Content::Json(v)) => {
                 let points: Option<Vec<Point3<f64>>> =
                     v.get("points").and_then(|p| p.as_array()).map(|rows| {
                         rows.iter()
@@ -431,98 +570,129 @@ impl FrameReader {
                             .collect()
                     });
                 match points {
-                    Some(p) if p.len() == HAND_KEYPOINTS => {
-                        self.partial.get_or_insert_with(Partial::default).hand = Some(p)
+                    Some(points) if points.len() == HAND_KEYPOINTS => p.hand = Some(points),
+                    Some(points) => {
+                        let reason = format!(
+                            "{} finite hand keypoints, expected {HAND_KEYPOINTS}",
+                            points.len()
+                        );
+                        return Err(bad(reason));
                     }
-                    Some(p) => {
-                        return Err(bad(
-                            self,
-                            format!(
-                                "{} finite hand keypoints, expected {HAND_KEYPOINTS}",
-                                p.len()
-                            ),
-                        ));
-                    }
-                    None => return Err(bad(self, "no points array".into())),
+                    None => return Err(bad("no points array".into())),
                 }
             }
-            Role::GtObjects => {
-                let v = self.json(topic, t, data)?;
-                let objects = v
-                    .get("objects")
-                    .and_then(|o| o.as_array())
-                    .cloned()
-                    .unwrap_or_default();
-                for o in objects {
+            (Role::GtObjects, Content::Json(v)) => {
+                let objects = v.get("objects").and_then(|o| o.as_array());
+                for o in objects.into_iter().flatten() {
                     let name = o.get("name").and_then(|n| n.as_str());
                     let pose = o.get("camera_from_object").and_then(json_pose);
                     let (Some(name), Some(pose)) = (name, pose) else {
-                        return Err(bad(
-                            self,
-                            "object without name or camera_from_object".into(),
-                        ));
+                        let reason = "object without name or camera_from_object".into();
+                        return Err(bad(reason));
                     };
-                    self.partial
-                        .get_or_insert_with(Partial::default)
-                        .gt
-                        .insert(name.to_owned(), pose);
+                    p.gt.insert(name.to_owned(), pose);
                 }
             }
-            Role::GtGripper => {
-                let v = self.json(topic, t, data)?;
-                let pose = v
-                    .get("camera_from_tcp")
-                    .and_then(json_pose)
-                    .ok_or_else(|| bad(self, "no camera_from_tcp".into()))?;
-                self.partial.get_or_insert_with(Partial::default).gt_gripper = Some(pose);
+            (Role::GtGripper, Content::Json(v)) => {
+                let Some(pose) = v.get("camera_from_tcp").and_then(json_pose) else {
+                    return Err(bad("no camera_from_tcp".into()));
+                };
+                p.gt_gripper = Some(pose);
+            }
+            (role, Content::Decoded(d)) => {
+                let what = match d {
+                    Decoded::Raw(_) => "a raw image",
+                    Decoded::Compressed(_) => "a compressed image",
+                    Decoded::Calibration(_) => "a camera calibration",
+                    Decoded::Pose(_) => "a pose",
+                };
+                return Err(bad(format!("the {role:?} channel holds {what}")));
+            }
+            (role, Content::Json(_)) => {
+                return Err(bad(format!("the {role:?} channel holds JSON")));
             }
         }
         Ok(())
     }
 
+    /// Reads one message into the pending frames.
+    fn take_message(
+        &mut self,
+        channel: &ChannelInfo,
+        log_time_ns: u64,
+        data: &[u8],
+    ) -> Result<(), IngestError> {
+        let Some(role) = self.role(&channel.topic) else {
+            return Ok(());
+        };
+        let content = self.decode(role, channel, log_time_ns, data)?;
+        let stamp = self.stamp(&content, log_time_ns);
+        let Some(key) = self.slot(&channel.topic, stamp)? else {
+            return Ok(());
+        };
+        self.absorb(role, &channel.topic, key, content)
+    }
+
+    /// The error of a recording that ended without a single frame.
+    fn no_frames(&self) -> IngestError {
+        let mut topics: Vec<String> = self.stream.channels().map(|c| c.topic.clone()).collect();
+        let more = topics.len().saturating_sub(LISTED_TOPICS);
+        topics.truncate(LISTED_TOPICS);
+        if more > 0 {
+            topics.push(format!("… {more} more"));
+        }
+        IngestError::NoFrames {
+            path: self.path.clone(),
+            topic: self.map.depth.clone(),
+            topics,
+        }
+    }
+
+    fn fail(&mut self, e: IngestError) {
+        self.done = true;
+        self.ready.push_back(Err(e));
+    }
+
     /// The next frame; `None` at the end of the recording.
     pub fn next_frame(&mut self) -> Option<Result<Frame, IngestError>> {
-        if self.done {
-            return None;
-        }
         loop {
-            let Some(event) = self.stream.next_event() else {
-                self.done = true;
-                let p = self.partial.take()?;
-                return self.finish_partial(p);
-            };
-            let (channel, log_time_ns, data) = match event {
-                Ok(McapEvent::Message {
+            if let Some(frame) = self.ready.pop_front() {
+                if frame.is_err() {
+                    self.done = true;
+                    self.ready.clear();
+                }
+                return Some(frame);
+            }
+            if self.done {
+                return None;
+            }
+            match self.stream.next_event() {
+                None => {
+                    self.done = true;
+                    while let Some((k, p)) = self.pending.pop_first() {
+                        if let Some(frame) = self.finish_partial(k, p) {
+                            let failed = frame.is_err();
+                            self.ready.push_back(frame);
+                            if failed {
+                                break;
+                            }
+                        }
+                    }
+                    if self.index == 0 && self.ready.is_empty() {
+                        self.ready.push_back(Err(self.no_frames()));
+                    }
+                }
+                Some(Err(e)) => self.fail(e),
+                Some(Ok(McapEvent::Message {
                     channel,
                     log_time_ns,
                     data,
-                }) => (channel, log_time_ns, data),
-                Ok(_) => continue,
-                Err(e) => {
-                    self.done = true;
-                    return Some(Err(e));
+                })) => {
+                    if let Err(e) = self.take_message(&channel, log_time_ns, &data) {
+                        self.fail(e);
+                    }
                 }
-            };
-            let Some(role) = self.role(&channel.topic) else {
-                continue;
-            };
-            // A new timestamp closes the frame being assembled.
-            let finished = match &self.partial {
-                Some(p) if p.log_time_ns != log_time_ns => self.partial.take(),
-                _ => None,
-            };
-            self.partial.get_or_insert_with(|| Partial {
-                log_time_ns,
-                ..Partial::default()
-            });
-            if let Err(e) = self.absorb(role, &channel, log_time_ns, &data) {
-                self.done = true;
-                return Some(Err(e));
-            }
-            if let Some(p) = finished
-                && let Some(frame) = self.finish_partial(p)
-            {
-                return Some(frame);
+                Some(Ok(_)) => {}
             }
         }
     }

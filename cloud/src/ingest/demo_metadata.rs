@@ -13,7 +13,8 @@ use nalgebra::{Isometry3, Point3, Quaternion, Translation3, UnitQuaternion, Vect
 use serde::Deserialize;
 
 use super::error::IngestError;
-use super::mcap_stream::{MAX_RECORD_BYTES, McapEvent, McapStream};
+use super::limits::MAX_RECORD_BYTES;
+use super::mcap_stream::{McapEvent, McapStream};
 
 /// Largest metadata record read, bytes.
 const MAX_METADATA_BYTES: u64 = 64 * 1024 * 1024;

@@ -14,7 +14,7 @@ pub enum IngestError {
     },
     /// The MCAP container itself is malformed (bad magic, truncated record, bad CRC, a record
     /// longer than the limit, a message on an undeclared channel…).
-    #[error("{path}: corrupt or truncated MCAP after {messages} messages: {reason}")]
+    #[error("{path}: file is corrupt or truncated MCAP after {messages} messages: {reason}")]
     Mcap {
         path: PathBuf,
         messages: u64,
@@ -28,8 +28,9 @@ pub enum IngestError {
         schema: String,
         reason: String,
     },
-    /// One message does not decode, or lacks a field its type needs.
-    #[error("{path}: channel {topic}, message {index} (t = {log_time_ns} ns): {reason}")]
+    /// One message does not decode, lacks a field its type needs, or does not fit its frame.
+    /// `index` is the frame being assembled, `log_time_ns` the stamp that places the message.
+    #[error("{path}: channel {topic}, frame {index} (t = {log_time_ns} ns): {reason}")]
     Message {
         path: PathBuf,
         topic: String,
@@ -38,8 +39,21 @@ pub enum IngestError {
         reason: String,
     },
     /// The recording's `fmimic` metadata record is missing or malformed.
-    #[error("{path}: metadata: {reason}")]
+    #[error("{path}: file metadata: {reason}")]
     Metadata { path: PathBuf, reason: String },
-    #[error("{path}: more than {limit} messages; refusing to read on")]
+    #[error("{path}: file has more than {limit} messages; refusing to read on")]
     TooManyMessages { path: PathBuf, limit: u64 },
+    /// The recording ended without one frame: no message on the depth channel.
+    #[error(
+        "{path}: no frames: channel {topic} (depth) has no messages; the file's topics: [{}]",
+        topics.join(", ")
+    )]
+    NoFrames {
+        path: PathBuf,
+        topic: String,
+        topics: Vec<String>,
+    },
+    /// A channel map file that cannot be used.
+    #[error("{path}: channel map: {reason}")]
+    ChannelMap { path: PathBuf, reason: String },
 }

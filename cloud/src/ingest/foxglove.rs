@@ -7,6 +7,9 @@ use std::sync::Arc;
 use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
 use prost_reflect::{DescriptorPool, DynamicMessage, MessageDescriptor, ReflectMessage, Value};
 
+pub use super::image_decode::bytes_per_pixel;
+use super::image_decode::{CompressedFormat, RawPixels};
+use super::limits::IngestLimits;
 use super::mcap_stream::SchemaInfo;
 
 /// A decoder for one protobuf schema of a recording.
@@ -116,11 +119,20 @@ impl Fields {
             .get("nanos")?
             .as_i32()
             .ok_or("timestamp nanos is not int32")?;
-        if seconds < 0 || !(0..1_000_000_000).contains(&nanos) {
-            return Err(format!("timestamp {seconds} s {nanos} ns out of range"));
-        }
-        Ok(seconds as u64 * 1_000_000_000 + nanos as u64)
+        stamp_ns(seconds, i64::from(nanos))
     }
+}
+
+/// A (seconds, nanoseconds) stamp in nanoseconds; negative or overflowing stamps are refused.
+pub fn stamp_ns(seconds: i64, nanos: i64) -> Result<u64, String> {
+    let out_of_range = || format!("timestamp {seconds} s {nanos} ns out of range");
+    if seconds < 0 || !(0..1_000_000_000).contains(&nanos) {
+        return Err(out_of_range());
+    }
+    (seconds as u64)
+        .checked_mul(1_000_000_000)
+        .and_then(|s| s.checked_add(nanos as u64))
+        .ok_or_else(out_of_range)
 }
 
 /// `foxglove.RawImage`.
@@ -135,19 +147,19 @@ pub struct RawImage {
     pub data: Vec<u8>,
 }
 
-/// Bytes per pixel of a raw image encoding this ingest understands.
-pub fn bytes_per_pixel(encoding: &str) -> Option<u32> {
-    match encoding {
-        "rgb8" | "bgr8" | "8UC3" => Some(3),
-        "rgba8" | "bgra8" => Some(4),
-        "mono8" | "8UC1" => Some(1),
-        "mono16" | "16UC1" => Some(2),
-        "32FC1" => Some(4),
-        _ => None,
-    }
-}
-
 impl RawImage {
+    /// The pixel buffer (Foxglove images are little-endian).
+    pub fn pixels(&self) -> RawPixels<'_> {
+        RawPixels {
+            width: self.width,
+            height: self.height,
+            step: self.step,
+            encoding: &self.encoding,
+            big_endian: false,
+            data: &self.data,
+        }
+    }
+
     /// Reads and checks a RawImage: known encoding, `step ≥ width·bpp`, `data = step·height`.
     pub fn from_fields(f: &Fields) -> Result<Self, String> {
         let image = Self {
@@ -159,25 +171,7 @@ impl RawImage {
             step: f.u32("step")?,
             data: f.bytes("data")?,
         };
-        if image.width == 0 || image.height == 0 {
-            return Err(format!("zero-size image {}x{}", image.width, image.height));
-        }
-        let bpp = bytes_per_pixel(&image.encoding)
-            .ok_or_else(|| format!("unknown image encoding {:?}", image.encoding))?;
-        let row = u64::from(image.width) * u64::from(bpp);
-        if u64::from(image.step) < row {
-            return Err(format!(
-                "step {} shorter than a row of {row} bytes",
-                image.step
-            ));
-        }
-        let expected = u64::from(image.step) * u64::from(image.height);
-        if image.data.len() as u64 != expected {
-            return Err(format!(
-                "{} data bytes, expected step·height = {expected}",
-                image.data.len()
-            ));
-        }
+        image.pixels().check(&IngestLimits::default())?;
         Ok(image)
     }
 }
@@ -199,12 +193,7 @@ impl CompressedImage {
             format: f.string("format")?,
             data: f.bytes("data")?,
         };
-        if !matches!(image.format.as_str(), "png" | "jpeg" | "jpg") {
-            return Err(format!(
-                "unknown compressed image format {:?}",
-                image.format
-            ));
-        }
+        CompressedFormat::parse(&image.format)?;
         if image.data.is_empty() {
             return Err("empty compressed image".into());
         }
@@ -240,16 +229,19 @@ impl CameraCalibration {
             d: f.f64_list("D")?,
             k,
         };
-        if cal.width == 0 || cal.height == 0 {
-            return Err(format!(
-                "zero-size calibration {}x{}",
-                cal.width, cal.height
-            ));
+        cal.validated()
+    }
+
+    /// Checks the size against the limits and that K is a pinhole matrix.
+    pub fn validated(self) -> Result<Self, String> {
+        IngestLimits::default()
+            .check_image(self.width, self.height)
+            .map_err(|e| format!("calibration: {e}"))?;
+        let k = &self.k;
+        if !k.iter().all(|v| v.is_finite()) || k[0] <= 0.0 || k[4] <= 0.0 {
+            return Err(format!("K is not a pinhole matrix: {k:?}"));
         }
-        if !cal.k.iter().all(|v| v.is_finite()) || cal.k[0] <= 0.0 || cal.k[4] <= 0.0 {
-            return Err(format!("K is not a pinhole matrix: {:?}", cal.k));
-        }
-        Ok(cal)
+        Ok(self)
     }
 }
 
@@ -266,16 +258,30 @@ impl PoseInFrame {
         let pose = f.message("pose")?;
         let p = pose.message("position")?;
         let q = pose.message("orientation")?;
-        let t = Translation3::new(p.f64("x")?, p.f64("y")?, p.f64("z")?);
-        let q = Quaternion::new(q.f64("w")?, q.f64("x")?, q.f64("y")?, q.f64("z")?);
-        let norm = q.norm();
-        if !(t.vector.iter().all(|v| v.is_finite()) && norm.is_finite() && norm > 1e-6) {
-            return Err("non-finite pose or zero quaternion".into());
-        }
         Ok(Self {
             timestamp_ns: f.timestamp_ns("timestamp")?,
             frame_id: f.string("frame_id")?,
-            pose: Isometry3::from_parts(t, UnitQuaternion::from_quaternion(q)),
+            pose: pose_from_parts(
+                [p.f64("x")?, p.f64("y")?, p.f64("z")?],
+                [q.f64("w")?, q.f64("x")?, q.f64("y")?, q.f64("z")?],
+            )?,
         })
     }
+}
+
+/// A pose from a translation and a `[w, x, y, z]` quaternion (normalised); NaN, infinite or
+/// zero quaternions are refused.
+pub fn pose_from_parts(t: [f64; 3], q_wxyz: [f64; 4]) -> Result<Isometry3<f64>, String> {
+    let [w, x, y, z] = q_wxyz;
+    let q = Quaternion::new(w, x, y, z);
+    let norm = q.norm();
+    if !(t.iter().all(|v| v.is_finite()) && norm.is_finite() && norm > 1e-6) {
+        return Err(format!(
+            "non-finite pose or zero quaternion: t = {t:?}, q = {q_wxyz:?}"
+        ));
+    }
+    Ok(Isometry3::from_parts(
+        Translation3::new(t[0], t[1], t[2]),
+        UnitQuaternion::from_quaternion(q),
+    ))
 }

@@ -12,11 +12,7 @@ use mcap::records::Record;
 use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
 
 use super::error::IngestError;
-
-/// Longest record accepted (a chunk, or one image message), bytes.
-pub const MAX_RECORD_BYTES: usize = 512 * 1024 * 1024;
-/// Most messages read from one file.
-pub const MAX_MESSAGES: u64 = 50_000_000;
+use super::limits::{IngestLimits, MAX_MESSAGES};
 
 /// A schema declared in the file.
 #[derive(Debug, Clone, PartialEq)]
@@ -73,18 +69,29 @@ impl<R: Read> std::fmt::Debug for McapStream<R> {
 
 impl McapStream<File> {
     pub fn open(path: &Path) -> Result<Self, IngestError> {
+        Self::open_with_limits(path, IngestLimits::default())
+    }
+
+    /// [`McapStream::open`] under other bounds.
+    pub fn open_with_limits(path: &Path, limits: IngestLimits) -> Result<Self, IngestError> {
         let file = File::open(path).map_err(|source| IngestError::Io {
             path: path.to_owned(),
             source,
         })?;
-        Ok(Self::new(path.to_owned(), file))
+        Ok(Self::with_limits(path.to_owned(), file, limits))
     }
 }
 
 impl<R: Read> McapStream<R> {
     /// A stream over any byte source; `path` names it in errors.
     pub fn new(path: PathBuf, source: R) -> Self {
-        let options = LinearReaderOptions::default().with_record_length_limit(MAX_RECORD_BYTES);
+        Self::with_limits(path, source, IngestLimits::default())
+    }
+
+    /// A stream whose records may be at most `limits.max_record_bytes` long.
+    pub fn with_limits(path: PathBuf, source: R, limits: IngestLimits) -> Self {
+        let options =
+            LinearReaderOptions::default().with_record_length_limit(limits.max_record_bytes);
         Self {
             path,
             source,
