@@ -8,13 +8,12 @@ use std::io::{Read, Seek, SeekFrom};
 use std::path::Path;
 
 use mcap::records::Record;
-use mcap::sans_io::{SummaryReadEvent, SummaryReader, SummaryReaderOptions};
 use nalgebra::{Isometry3, Point3, Quaternion, Translation3, UnitQuaternion, Vector3};
 use serde::Deserialize;
 
 use super::error::IngestError;
-use super::limits::MAX_RECORD_BYTES;
 use super::mcap_stream::{McapEvent, McapStream};
+use super::record_check::{self, check_record};
 
 /// Largest metadata record read, bytes.
 const MAX_METADATA_BYTES: u64 = 64 * 1024 * 1024;
@@ -261,6 +260,97 @@ pub fn parse_mask_labels(json: &str) -> Result<BTreeMap<u16, String>, String> {
         .collect()
 }
 
+enum SummaryError {
+    Io(std::io::Error),
+    Corrupt(String),
+}
+
+impl From<std::io::Error> for SummaryError {
+    fn from(e: std::io::Error) -> Self {
+        SummaryError::Io(e)
+    }
+}
+
+/// Length of the footer record (opcode, length, two offsets, CRC) and of the magic.
+const FOOTER_BYTES: u64 = 1 + 8 + 20;
+const MAGIC_BYTES: u64 = 8;
+/// Opcodes of the footer and of a metadata index record.
+const FOOTER: u8 = 0x02;
+const METADATA_INDEX: u8 = 0x0D;
+/// Longest metadata index record read (offset, length, name), bytes.
+const MAX_INDEX_BYTES: u64 = 64 * 1024;
+
+fn le_u64(b: &[u8]) -> u64 {
+    let mut a = [0u8; 8];
+    a.copy_from_slice(&b[..8]);
+    u64::from_le_bytes(a)
+}
+
+/// The (offset, length) of the metadata record `name` from the summary section's metadata
+/// indexes: the footer gives the section, its records are walked header by header (seeking
+/// past all others), every offset and length checked against the file. `None` without a
+/// summary or an index of that name.
+fn find_metadata_index(
+    file: &mut File,
+    size: u64,
+    name: &str,
+) -> Result<Option<(u64, u64)>, SummaryError> {
+    if size < FOOTER_BYTES + MAGIC_BYTES + MAGIC_BYTES {
+        return Ok(None);
+    }
+    let footer_start = size - MAGIC_BYTES - FOOTER_BYTES;
+    let mut footer = [0u8; FOOTER_BYTES as usize];
+    file.seek(SeekFrom::Start(footer_start))?;
+    file.read_exact(&mut footer)?;
+    if footer[0] != FOOTER || le_u64(&footer[1..]) != 20 {
+        return Ok(None); // not a finished file: the caller scans it
+    }
+    let (summary_start, summary_offset_start) = (le_u64(&footer[9..]), le_u64(&footer[17..]));
+    if summary_start == 0 {
+        return Ok(None);
+    }
+    let end = if summary_offset_start == 0 {
+        footer_start
+    } else {
+        summary_offset_start
+    };
+    if summary_start < MAGIC_BYTES || summary_start > end || end > footer_start {
+        return Err(SummaryError::Corrupt(format!(
+            "footer's summary section {summary_start}..{end} is outside the file"
+        )));
+    }
+    let mut pos = summary_start;
+    while pos < end {
+        if end - pos < 9 {
+            return Err(SummaryError::Corrupt(format!("record header at {pos} cut")));
+        }
+        let mut header = [0u8; 9];
+        file.seek(SeekFrom::Start(pos))?;
+        file.read_exact(&mut header)?;
+        let len = le_u64(&header[1..]);
+        let body_end = (pos + 9)
+            .checked_add(len)
+            .filter(|&e| e <= end)
+            .ok_or_else(|| {
+                SummaryError::Corrupt(format!(
+                    "record at {pos} of {len} bytes runs past the summary"
+                ))
+            })?;
+        if header[0] == METADATA_INDEX && len <= MAX_INDEX_BYTES {
+            let mut body = vec![0u8; len as usize];
+            file.read_exact(&mut body)?;
+            if body.len() >= 20 {
+                let n = u32::from_le_bytes([body[16], body[17], body[18], body[19]]) as usize;
+                if body.get(20..20 + n) == Some(name.as_bytes()) {
+                    return Ok(Some((le_u64(&body), le_u64(&body[8..]))));
+                }
+            }
+        }
+        pos = body_end;
+    }
+    Ok(None)
+}
+
 /// The entries of the metadata record called `name`, if the file has one.
 pub fn read_metadata(
     path: &Path,
@@ -277,24 +367,12 @@ pub fn read_metadata(
     };
     let mut file = File::open(path).map_err(io)?;
     let size = file.metadata().map_err(io)?.len();
-    let options = SummaryReaderOptions::default()
-        .with_file_size(size)
-        .with_record_length_limit(MAX_RECORD_BYTES);
-    let mut reader = SummaryReader::new_with_options(options);
-    while let Some(event) = reader.next_event() {
-        match event.map_err(|e| corrupt(format!("summary: {e}")))? {
-            SummaryReadEvent::ReadRequest(n) => {
-                let read = file.read(reader.insert(n)).map_err(io)?;
-                reader.notify_read(read);
-            }
-            SummaryReadEvent::SeekRequest(to) => {
-                let pos = file.seek(to).map_err(io)?;
-                reader.notify_seeked(pos);
-            }
-        }
-    }
-    let Some(summary) = reader.finish() else {
-        // No summary section: scan the file for the record.
+    let Some(index) = find_metadata_index(&mut file, size, name).map_err(|e| match e {
+        SummaryError::Io(source) => io(source),
+        SummaryError::Corrupt(reason) => corrupt(format!("summary: {reason}")),
+    })?
+    else {
+        // No summary section (or no index of the record): scan the file for it.
         for event in McapStream::open(path)? {
             if let McapEvent::Metadata { name: n, entries } = event?
                 && n == name
@@ -304,20 +382,21 @@ pub fn read_metadata(
         }
         return Ok(None);
     };
-    let Some(index) = summary.metadata_indexes.iter().find(|m| m.name == name) else {
-        return Ok(None);
-    };
-    if index.length < 9
-        || index.length > MAX_METADATA_BYTES
-        || index.offset.saturating_add(index.length) > size
-    {
+    let (offset, length) = index;
+    if !(9..=MAX_METADATA_BYTES).contains(&length) || offset.saturating_add(length) > size {
         return Err(corrupt(format!(
             "metadata index of {name:?} points outside the file"
         )));
     }
-    file.seek(SeekFrom::Start(index.offset)).map_err(io)?;
-    let mut buf = vec![0u8; index.length as usize];
+    file.seek(SeekFrom::Start(offset)).map_err(io)?;
+    let mut buf = vec![0u8; length as usize];
     file.read_exact(&mut buf).map_err(io)?;
+    if buf[0] != record_check::METADATA || le_u64(&buf[1..9]) != length - 9 {
+        return Err(corrupt(format!(
+            "metadata index of {name:?} points at another record"
+        )));
+    }
+    check_record(buf[0], &buf[9..]).map_err(|e| corrupt(format!("metadata {name:?}: {e}")))?;
     match mcap::parse_record(buf[0], &buf[9..]) {
         Ok(Record::Metadata(m)) if m.name == name => Ok(Some(m.metadata)),
         Ok(_) => Err(corrupt(format!(

@@ -13,6 +13,7 @@ use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
 
 use super::error::IngestError;
 use super::limits::{IngestLimits, MAX_MESSAGES};
+use super::record_check::{CHANNEL, MESSAGE, METADATA, SCHEMA, check_record};
 
 /// A schema declared in the file.
 #[derive(Debug, Clone, PartialEq)]
@@ -56,6 +57,9 @@ pub struct McapStream<R: Read> {
     channels: BTreeMap<u16, Arc<ChannelInfo>>,
     messages: u64,
     failed: bool,
+    /// Bytes of the source not read yet, when known: read requests are clamped to it, so a
+    /// record length past the end of the file allocates nothing.
+    unread: Option<u64>,
 }
 
 impl<R: Read> std::fmt::Debug for McapStream<R> {
@@ -78,7 +82,13 @@ impl McapStream<File> {
             path: path.to_owned(),
             source,
         })?;
-        Ok(Self::with_limits(path.to_owned(), file, limits))
+        let size = file.metadata().map_err(|source| IngestError::Io {
+            path: path.to_owned(),
+            source,
+        })?;
+        let mut stream = Self::with_limits(path.to_owned(), file, limits);
+        stream.unread = Some(size.len());
+        Ok(stream)
     }
 }
 
@@ -100,6 +110,7 @@ impl<R: Read> McapStream<R> {
             channels: BTreeMap::new(),
             messages: 0,
             failed: false,
+            unread: None,
         }
     }
 
@@ -129,9 +140,18 @@ impl<R: Read> McapStream<R> {
             };
             let record = match event {
                 LinearReadEvent::ReadRequest(need) => {
+                    let need = match self.unread {
+                        Some(left) => need.min(usize::try_from(left).unwrap_or(usize::MAX).max(1)),
+                        None => need,
+                    };
                     let buf = self.reader.insert(need);
                     match self.source.read(buf) {
-                        Ok(n) => self.reader.notify_read(n),
+                        Ok(n) => {
+                            if let Some(left) = &mut self.unread {
+                                *left = left.saturating_sub(n as u64);
+                            }
+                            self.reader.notify_read(n)
+                        }
                         Err(source) => {
                             self.failed = true;
                             return Some(Err(IngestError::Io {
@@ -143,6 +163,15 @@ impl<R: Read> McapStream<R> {
                     continue;
                 }
                 LinearReadEvent::Record { opcode, data } => {
+                    // Only the records ingest uses are parsed, and their lengths checked first.
+                    if !matches!(opcode, SCHEMA | CHANNEL | MESSAGE | METADATA) {
+                        continue;
+                    }
+                    if let Err(reason) = check_record(opcode, data) {
+                        return Some(Err(
+                            self.corrupt(format!("record opcode {opcode:#04x}: {reason}"))
+                        ));
+                    }
                     match mcap::parse_record(opcode, data) {
                         Ok(r) => r.into_owned(),
                         Err(e) => {

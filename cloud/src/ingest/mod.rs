@@ -11,6 +11,7 @@ mod image_decode;
 mod limits;
 mod mcap_stream;
 mod message_decode;
+mod record_check;
 mod ros2_cdr;
 
 pub use channel_map::{ChannelMap, FrameSync, PRESETS};
