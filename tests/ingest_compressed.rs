@@ -41,7 +41,10 @@ fn png_and_jpeg_colour_decode_to_the_raw_image() {
             p.color.as_ref().unwrap(),
             j.color.as_ref().unwrap(),
         );
-        assert_eq!((rc.width, rc.height), (ingest_support::W, ingest_support::H));
+        assert_eq!(
+            (rc.width, rc.height),
+            (ingest_support::W, ingest_support::H)
+        );
         assert_eq!(rc, pc, "frame {}: PNG is lossless", r.index);
         assert_eq!((jc.width, jc.height), (rc.width, rc.height));
         worst = worst.min(psnr(&rc.rgb, &jc.rgb));

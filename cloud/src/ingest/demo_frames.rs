@@ -98,6 +98,8 @@ pub struct Frame {
 /// An image of the frame being assembled, with the topic it came from (for size errors).
 #[derive(Debug)]
 struct Sized<T> {
+    /// The stamp of the message itself (a frame's time is its depth's).
+    stamp_ns: u64,
     width: u32,
     height: u32,
     topic: String,
@@ -323,7 +325,7 @@ impl FrameReader {
         };
         let frame = Frame {
             index: self.index,
-            log_time_ns: stamp,
+            log_time_ns: depth.stamp_ns,
             intrinsics,
             depth: depth.value,
             color: p.color,
@@ -452,6 +454,7 @@ impl FrameReader {
         &mut self,
         role: Role,
         topic: &str,
+        key: u64,
         stamp: u64,
         content: Content,
     ) -> Result<(), IngestError> {
@@ -464,7 +467,7 @@ impl FrameReader {
             reason,
         };
         let limits = self.limits;
-        let Some(p) = self.pending.get_mut(&stamp) else {
+        let Some(p) = self.pending.get_mut(&key) else {
             return Ok(());
         };
         match (role, content) {
@@ -486,6 +489,7 @@ impl FrameReader {
                     )),
                 };
                 p.depth = Some(Sized {
+                    stamp_ns: stamp,
                     width: img.width,
                     height: img.height,
                     topic: topic.to_owned(),
@@ -496,6 +500,7 @@ impl FrameReader {
                 let (width, height, mm) = depth_mm_from_compressed(&img.format, &img.data, &limits)
                     .map_err(|r| bad(format!("depth: {r}")))?;
                 p.depth = Some(Sized {
+                    stamp_ns: stamp,
                     width,
                     height,
                     topic: topic.to_owned(),
@@ -511,6 +516,7 @@ impl FrameReader {
                 }
                 let ids = img.pixels().to_u16(&limits).map_err(&bad)?;
                 p.mask = Some(Sized {
+                    stamp_ns: stamp,
                     width: img.width,
                     height: img.height,
                     topic: topic.to_owned(),
@@ -522,6 +528,7 @@ impl FrameReader {
                     depth_mm_from_compressed(&img.format, &img.data, &limits)
                         .map_err(|r| bad(format!("mask: {r}")))?;
                 p.mask = Some(Sized {
+                    stamp_ns: stamp,
                     width,
                     height,
                     topic: topic.to_owned(),
@@ -630,7 +637,7 @@ impl FrameReader {
         let Some(key) = self.slot(&channel.topic, stamp)? else {
             return Ok(());
         };
-        self.absorb(role, &channel.topic, key, content)
+        self.absorb(role, &channel.topic, key, stamp, content)
     }
 
     /// The error of a recording that ended without a single frame.
