@@ -12,11 +12,8 @@ use mcap::records::Record;
 use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
 
 use super::error::IngestError;
-
-/// Longest record accepted (a chunk, or one image message), bytes.
-pub const MAX_RECORD_BYTES: usize = 512 * 1024 * 1024;
-/// Most messages read from one file.
-pub const MAX_MESSAGES: u64 = 50_000_000;
+use super::limits::{IngestLimits, MAX_MESSAGES};
+use super::record_check::{CHANNEL, MESSAGE, METADATA, SCHEMA, check_record};
 
 /// A schema declared in the file.
 #[derive(Debug, Clone, PartialEq)]
@@ -60,6 +57,9 @@ pub struct McapStream<R: Read> {
     channels: BTreeMap<u16, Arc<ChannelInfo>>,
     messages: u64,
     failed: bool,
+    /// Bytes of the source not read yet, when known: read requests are clamped to it, so a
+    /// record length past the end of the file allocates nothing.
+    unread: Option<u64>,
 }
 
 impl<R: Read> std::fmt::Debug for McapStream<R> {
@@ -73,18 +73,35 @@ impl<R: Read> std::fmt::Debug for McapStream<R> {
 
 impl McapStream<File> {
     pub fn open(path: &Path) -> Result<Self, IngestError> {
+        Self::open_with_limits(path, IngestLimits::default())
+    }
+
+    /// [`McapStream::open`] under other bounds.
+    pub fn open_with_limits(path: &Path, limits: IngestLimits) -> Result<Self, IngestError> {
         let file = File::open(path).map_err(|source| IngestError::Io {
             path: path.to_owned(),
             source,
         })?;
-        Ok(Self::new(path.to_owned(), file))
+        let size = file.metadata().map_err(|source| IngestError::Io {
+            path: path.to_owned(),
+            source,
+        })?;
+        let mut stream = Self::with_limits(path.to_owned(), file, limits);
+        stream.unread = Some(size.len());
+        Ok(stream)
     }
 }
 
 impl<R: Read> McapStream<R> {
     /// A stream over any byte source; `path` names it in errors.
     pub fn new(path: PathBuf, source: R) -> Self {
-        let options = LinearReaderOptions::default().with_record_length_limit(MAX_RECORD_BYTES);
+        Self::with_limits(path, source, IngestLimits::default())
+    }
+
+    /// A stream whose records may be at most `limits.max_record_bytes` long.
+    pub fn with_limits(path: PathBuf, source: R, limits: IngestLimits) -> Self {
+        let options =
+            LinearReaderOptions::default().with_record_length_limit(limits.max_record_bytes);
         Self {
             path,
             source,
@@ -93,6 +110,7 @@ impl<R: Read> McapStream<R> {
             channels: BTreeMap::new(),
             messages: 0,
             failed: false,
+            unread: None,
         }
     }
 
@@ -122,9 +140,18 @@ impl<R: Read> McapStream<R> {
             };
             let record = match event {
                 LinearReadEvent::ReadRequest(need) => {
+                    let need = match self.unread {
+                        Some(left) => need.min(usize::try_from(left).unwrap_or(usize::MAX).max(1)),
+                        None => need,
+                    };
                     let buf = self.reader.insert(need);
                     match self.source.read(buf) {
-                        Ok(n) => self.reader.notify_read(n),
+                        Ok(n) => {
+                            if let Some(left) = &mut self.unread {
+                                *left = left.saturating_sub(n as u64);
+                            }
+                            self.reader.notify_read(n)
+                        }
                         Err(source) => {
                             self.failed = true;
                             return Some(Err(IngestError::Io {
@@ -136,6 +163,15 @@ impl<R: Read> McapStream<R> {
                     continue;
                 }
                 LinearReadEvent::Record { opcode, data } => {
+                    // Only the records ingest uses are parsed, and their lengths checked first.
+                    if !matches!(opcode, SCHEMA | CHANNEL | MESSAGE | METADATA) {
+                        continue;
+                    }
+                    if let Err(reason) = check_record(opcode, data) {
+                        return Some(Err(
+                            self.corrupt(format!("record opcode {opcode:#04x}: {reason}"))
+                        ));
+                    }
                     match mcap::parse_record(opcode, data) {
                         Ok(r) => r.into_owned(),
                         Err(e) => {
