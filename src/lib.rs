@@ -3,4 +3,5 @@
 
 pub mod demo;
 pub mod env;
+pub mod ground_png;
 pub mod sim;

@@ -65,6 +65,12 @@ enum Command {
         /// evaluation as JSON.
         #[arg(long)]
         eval: bool,
+        /// Also draw the tracks over a keyframe (colour, else shaded depth) to this PNG.
+        #[arg(long, value_name = "FILE")]
+        png: Option<PathBuf>,
+        /// The keyframe the PNG shows: 0 is the first (keyframes every 3 s, at least 5).
+        #[arg(long, value_name = "N", default_value_t = 0, requires = "png")]
+        keyframe: usize,
     },
     /// What a recording (MCAP) holds: channels, schemas, message counts, metadata.
     Inspect {
@@ -161,6 +167,8 @@ fn run(cli: Cli) -> Result<ExitCode> {
             task,
             json,
             eval,
+            png,
+            keyframe,
         } => {
             let params = fmimic_cloud::grounding::GroundingParams::default();
             let (grounded, timings) = fmimic_cloud::grounding::ground(
@@ -178,6 +186,9 @@ fn run(cli: Cli) -> Result<ExitCode> {
             let out = dir.join(format!("{stem}.json"));
             let text = serde_json::to_string_pretty(&grounded)?;
             std::fs::write(&out, &text).with_context(|| format!("writing {}", out.display()))?;
+            if let Some(file) = &png {
+                fmimic::ground_png::write(&demo, &grounded, keyframe, file)?;
+            }
             if eval {
                 let metadata = fmimic_cloud::grounding::demo_metadata(&demo)?;
                 let hand = fmimic_cloud::grounding::demonstrator_entity(&metadata, &params.video)

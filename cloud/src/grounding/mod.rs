@@ -10,6 +10,7 @@ pub mod object_model;
 pub mod object_pose_tracking;
 pub mod subtask_recognition;
 pub mod task_recognition;
+pub mod track_drawing;
 pub mod video_parsing;
 
 pub use evaluation::{GroundingEvaluation, evaluate};
@@ -22,6 +23,7 @@ pub use interaction_estimation::{
 pub use object_model::ObjectModel;
 pub use object_pose_tracking::{ObjectTracker, PoseError, PoseEstimate, TrackerParams, pose_error};
 pub use subtask_recognition::{SubtaskLabel, recognize_subtasks, release_gap_frames};
+pub use track_drawing::{Background, TrackDrawing, TrackDrawingError, draw_tracks};
 pub use video_parsing::{
     ContactInterval, VideoParser, VideoParsingError, VideoParsingParams, contact_markers,
     parse_video,

@@ -1,0 +1,382 @@
+//! A grounded demo drawn over one of its keyframes 𝒦 (paper: "Task recognition" samples
+//! them every 3 s): each segment's object tracks ξ_O (the object origin's path, one colour per
+//! object, a disc and its name where the object's first track starts), the gripper track ξ_G, markers at the contact begin t_b (disc)
+//! and end t_e (ring), and a legend. The background is the keyframe's colour image, or its
+//! depth shaded (near bright) when the recording has no colour the drawing can decode.
+
+use std::path::{Path, PathBuf};
+
+use fmimic_shared::geometry::PinholeIntrinsics;
+use fmimic_shared::model::{GroundedDemo, TimedPose};
+use fmimic_shared::render::{
+    BLACK, Canvas, LabelStyle, RenderError, Rgb, WHITE, decode_png, palette, project, text_size,
+};
+use nalgebra::{Point2, Point3};
+use thiserror::Error;
+
+use super::task_recognition::keyframes;
+use crate::ingest::foxglove::{CompressedImage, ProtobufDecoder, RawImage};
+use crate::ingest::{ChannelMap, DepthBuffer, FrameReader, IngestError, McapEvent, McapStream};
+
+/// The colour channel of the sim's recordings (Foxglove RawImage or CompressedImage).
+pub const COLOR_TOPIC: &str = "/camera/color";
+/// Colour of the gripper track ξ_G.
+pub const GRIPPER_COLOR: Rgb = WHITE;
+const TRACK_THICKNESS_PX: f64 = 2.0;
+const OUTLINE_THICKNESS_PX: f64 = 4.0;
+const MARKER_RADIUS_PX: f64 = 4.0;
+
+#[derive(Debug, Error)]
+pub enum TrackDrawingError {
+    #[error(transparent)]
+    Ingest(#[from] IngestError),
+    #[error(transparent)]
+    Render(#[from] RenderError),
+    #[error("{path}: keyframe {requested} asked, the demo has {available} (0..{available})")]
+    NoSuchKeyframe {
+        path: PathBuf,
+        requested: usize,
+        available: usize,
+    },
+    #[error("{path}: keyframe {keyframe} is frame {frame}, which the recording does not hold")]
+    FrameMissing {
+        path: PathBuf,
+        keyframe: usize,
+        frame: u64,
+    },
+}
+
+/// What the drawing's background is.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Background {
+    Color,
+    /// Shaded depth, and why colour was not used.
+    Depth {
+        reason: String,
+    },
+}
+
+/// A drawn demo: the picture, which frame it shows, and the colour given to each track.
+#[derive(Debug, Clone)]
+pub struct TrackDrawing {
+    pub canvas: Canvas,
+    pub keyframe: usize,
+    pub frame: u64,
+    pub background: Background,
+    /// Track colours: object name (or "gripper") → colour, in legend order.
+    pub colors: Vec<(String, Rgb)>,
+}
+
+/// Draws `demo` (grounded from the recording at `path`) over its keyframe number `keyframe`.
+pub fn draw_tracks(
+    path: &Path,
+    demo: &GroundedDemo,
+    keyframe: usize,
+) -> Result<TrackDrawing, TrackDrawingError> {
+    let kf = keyframes(demo.frames, demo.fps);
+    let frame_index = *kf
+        .get(keyframe)
+        .ok_or_else(|| TrackDrawingError::NoSuchKeyframe {
+            path: path.to_owned(),
+            requested: keyframe,
+            available: kf.len(),
+        })?;
+    let mut frame = None;
+    for f in FrameReader::open(path, ChannelMap::default(), false)? {
+        let f = f?;
+        if f.index == frame_index {
+            frame = Some(f);
+            break;
+        }
+    }
+    let frame = frame.ok_or_else(|| TrackDrawingError::FrameMissing {
+        path: path.to_owned(),
+        keyframe,
+        frame: frame_index,
+    })?;
+    let k = frame.intrinsics;
+    let (mut canvas, background) = match keyframe_color(path, frame.log_time_ns, &k)? {
+        Ok(canvas) => (canvas, Background::Color),
+        Err(reason) => (
+            shaded_depth(&frame.depth, &k)?,
+            Background::Depth { reason },
+        ),
+    };
+
+    let mut colors: Vec<(String, Rgb)> = Vec::new();
+    let mut color_of = |name: &str| -> Rgb {
+        if let Some((_, c)) = colors.iter().find(|(n, _)| n == name) {
+            return *c;
+        }
+        let c = palette(colors.len());
+        colors.push((name.to_owned(), c));
+        c
+    };
+    // Objects in T_o order first, so a name keeps its colour across demos of one task.
+    for o in &demo.objects {
+        color_of(&o.name);
+    }
+    let mut tracks: Vec<(&str, &[TimedPose])> = Vec::new();
+    for s in &demo.segments {
+        tracks.push((&s.master, &s.master_in_camera));
+        tracks.push((&s.slave, &s.slave_in_camera));
+    }
+    let tracks: Vec<(&str, Rgb, Vec<Point2<f64>>)> = tracks
+        .into_iter()
+        .filter(|(_, t)| !t.is_empty())
+        .map(|(name, t)| (name, color_of(name), origins_px(&k, t)))
+        .collect();
+    colors.retain(|(name, _)| tracks.iter().any(|(n, _, _)| n == name));
+    colors.push(("gripper".into(), GRIPPER_COLOR));
+
+    // Lines first (each over a dark outline so it reads on any image), markers and names on top.
+    for s in &demo.segments {
+        stroke(
+            &mut canvas,
+            &origins_px(&k, &s.gripper_in_camera),
+            GRIPPER_COLOR,
+        );
+    }
+    for (_, color, path_px) in &tracks {
+        stroke(&mut canvas, path_px, *color);
+    }
+    for s in &demo.segments {
+        let gripper = origins_px(&k, &s.gripper_in_camera);
+        if let (Some(b), Some(e)) = (gripper.first(), gripper.last()) {
+            canvas.stroke_circle(*e, MARKER_RADIUS_PX + 1.0, 2.0, BLACK, 1.0);
+            canvas.stroke_circle(*e, MARKER_RADIUS_PX, 2.0, GRIPPER_COLOR, 1.0);
+            canvas.fill_circle(*b, MARKER_RADIUS_PX + 1.0, BLACK, 1.0);
+            canvas.fill_circle(*b, MARKER_RADIUS_PX, GRIPPER_COLOR, 1.0);
+            let style = LabelStyle::default();
+            let at = |p: &Point2<f64>| (p.x.round() as i64 + 7, p.y.round() as i64 + 3);
+            let (x, y) = at(b);
+            canvas.draw_label(x, y, &format!("b{}", s.index), &style);
+            let (x, y) = at(e);
+            canvas.draw_label(x, y, &format!("e{}", s.index), &style);
+        }
+    }
+    // Each object's first track start: a disc in its colour and its name above.
+    let mut named: Vec<&str> = Vec::new();
+    for (name, color, path_px) in &tracks {
+        let Some(start) = path_px.first() else {
+            continue;
+        };
+        if named.contains(name) {
+            continue;
+        }
+        named.push(name);
+        canvas.fill_circle(*start, MARKER_RADIUS_PX + 1.0, BLACK, 1.0);
+        canvas.fill_circle(*start, MARKER_RADIUS_PX, *color, 1.0);
+        let (w, _) = text_size(name, 1);
+        canvas.draw_label(
+            start.x.round() as i64 - w as i64 / 2 - 2,
+            start.y.round() as i64 - 20,
+            name,
+            &LabelStyle::colored(*color),
+        );
+    }
+    let title = format!(
+        "{}  frame {frame_index}",
+        demo.task_text.as_deref().unwrap_or("(no task text)")
+    );
+    draw_legend(&mut canvas, &title, &colors);
+    Ok(TrackDrawing {
+        canvas,
+        keyframe,
+        frame: frame_index,
+        background,
+        colors,
+    })
+}
+
+/// Projected origins of a pose track; poses behind the camera are left out.
+fn origins_px(k: &PinholeIntrinsics, track: &[TimedPose]) -> Vec<Point2<f64>> {
+    track
+        .iter()
+        .filter_map(|p| {
+            project(
+                &Point3::from(p.pose.translation.vector),
+                k.fx,
+                k.fy,
+                k.cx,
+                k.cy,
+            )
+        })
+        .collect()
+}
+
+fn stroke(canvas: &mut Canvas, path_px: &[Point2<f64>], color: Rgb) {
+    canvas.draw_polyline(path_px, OUTLINE_THICKNESS_PX, BLACK, 0.6);
+    canvas.draw_polyline(path_px, TRACK_THICKNESS_PX, color, 1.0);
+}
+
+fn draw_legend(canvas: &mut Canvas, title: &str, colors: &[(String, Rgb)]) {
+    let rows: Vec<String> = std::iter::once(title.to_owned())
+        .chain(colors.iter().map(|(n, _)| n.clone()))
+        .chain(std::iter::once("disc t_b, ring t_e".to_owned()))
+        .collect();
+    let line_h = 11i64;
+    let width = rows.iter().map(|r| text_size(r, 1).0).max().unwrap_or(0) as i64 + 20;
+    canvas.fill_rect(2, 2, width, rows.len() as i64 * line_h + 4, BLACK, 0.6);
+    for (i, row) in rows.iter().enumerate() {
+        let y = 4 + i as i64 * line_h;
+        let swatch = match i {
+            0 => None,
+            i if i <= colors.len() => Some(colors[i - 1].1),
+            _ => None,
+        };
+        let x = if i == 0 { 5 } else { 16 };
+        if let Some(c) = swatch {
+            canvas.fill_rect(5, y + 1, 8, 8, c, 1.0);
+        }
+        canvas.draw_text(x, y + 1, row, WHITE, 1);
+    }
+}
+
+/// The depth image as grey: near bright, far dark, invalid pixels black.
+fn shaded_depth(depth: &DepthBuffer, k: &PinholeIntrinsics) -> Result<Canvas, RenderError> {
+    let metres: Vec<Option<f64>> = match depth {
+        DepthBuffer::Millimetres(d) => d
+            .iter()
+            .map(|&mm| (mm > 0).then(|| f64::from(mm) * 1e-3))
+            .collect(),
+        DepthBuffer::Metres(d) => d
+            .iter()
+            .map(|&m| (m.is_finite() && m > 0.0).then_some(f64::from(m)))
+            .collect(),
+    };
+    let (lo, hi) = metres
+        .iter()
+        .flatten()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &m| {
+            (lo.min(m), hi.max(m))
+        });
+    let span = (hi - lo).max(1e-6);
+    let rgb = metres
+        .iter()
+        .flat_map(|m| {
+            let g = m.map_or(0, |m| {
+                (40.0 + 200.0 * (1.0 - (m - lo) / span)).round() as u8
+            });
+            [g, g, g]
+        })
+        .collect();
+    Canvas::from_rgb8(k.width, k.height, rgb)
+}
+
+/// The colour image logged at `log_time_ns` on [`COLOR_TOPIC`], as a canvas of the camera's
+/// size. The inner `Err` says why there is none to use (no channel, JPEG, another size…);
+/// the outer one is a recording that does not read.
+fn keyframe_color(
+    path: &Path,
+    log_time_ns: u64,
+    k: &PinholeIntrinsics,
+) -> Result<Result<Canvas, String>, IngestError> {
+    let mut stream = McapStream::open(path)?;
+    while let Some(event) = stream.next_event() {
+        let McapEvent::Message {
+            channel,
+            log_time_ns: t,
+            data,
+        } = event?
+        else {
+            continue;
+        };
+        if channel.topic != COLOR_TOPIC || t < log_time_ns {
+            continue;
+        }
+        if t > log_time_ns {
+            break;
+        }
+        let Some(schema) = &channel.schema else {
+            return Ok(Err(format!("{COLOR_TOPIC} has no schema")));
+        };
+        let d = match ProtobufDecoder::new(schema) {
+            Ok(d) => d,
+            Err(reason) => return Ok(Err(reason)),
+        };
+        let fields = match d.decode(&data) {
+            Ok(f) => f,
+            Err(reason) => return Ok(Err(reason)),
+        };
+        let canvas = if schema.name.ends_with("CompressedImage") {
+            CompressedImage::from_fields(&fields).and_then(|img| match img.format.as_str() {
+                "png" => decode_png(&img.data).map_err(|e| e.to_string()),
+                other => Err(format!("{other} colour is not decoded here")),
+            })
+        } else {
+            RawImage::from_fields(&fields).and_then(|img| raw_to_canvas(&img))
+        };
+        return Ok(canvas.and_then(|c| {
+            if (c.width(), c.height()) == (k.width, k.height) {
+                Ok(c)
+            } else {
+                Err(format!(
+                    "colour {}x{} differs from the depth camera's {}x{}",
+                    c.width(),
+                    c.height(),
+                    k.width,
+                    k.height
+                ))
+            }
+        }));
+    }
+    Ok(Err(format!(
+        "no {COLOR_TOPIC} message at t = {log_time_ns} ns"
+    )))
+}
+
+/// A Foxglove RawImage (rgb8, bgr8, rgba8, bgra8, mono8) as an rgb8 canvas.
+fn raw_to_canvas(img: &RawImage) -> Result<Canvas, String> {
+    let (w, h, step) = (img.width as usize, img.height as usize, img.step as usize);
+    let (channels, order): (usize, [usize; 3]) = match img.encoding.as_str() {
+        "rgb8" => (3, [0, 1, 2]),
+        "bgr8" | "8UC3" => (3, [2, 1, 0]),
+        "rgba8" => (4, [0, 1, 2]),
+        "bgra8" => (4, [2, 1, 0]),
+        "mono8" | "8UC1" => (1, [0, 0, 0]),
+        other => return Err(format!("colour encoding {other:?} is not decoded here")),
+    };
+    let mut rgb = Vec::with_capacity(3 * w * h);
+    for row in img.data.chunks_exact(step).take(h) {
+        for px in row[..w * channels].chunks_exact(channels) {
+            rgb.extend(order.iter().map(|&i| px[i]));
+        }
+    }
+    Canvas::from_rgb8(w, h, rgb).map_err(|e| e.to_string())
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+
+    #[test]
+    fn raw_colour_encodings_become_rgb() {
+        let img = |encoding: &str, step: u32, data: Vec<u8>| RawImage {
+            timestamp_ns: 0,
+            frame_id: "camera".into(),
+            width: 2,
+            height: 1,
+            encoding: encoding.into(),
+            step,
+            data,
+        };
+        let bgr = raw_to_canvas(&img("bgr8", 7, vec![1, 2, 3, 4, 5, 6, 99])).unwrap();
+        assert_eq!(bgr.as_rgb8(), &[3, 2, 1, 6, 5, 4]);
+        let rgba = raw_to_canvas(&img("rgba8", 8, vec![1, 2, 3, 0, 4, 5, 6, 0])).unwrap();
+        assert_eq!(rgba.as_rgb8(), &[1, 2, 3, 4, 5, 6]);
+        let mono = raw_to_canvas(&img("mono8", 2, vec![7, 8])).unwrap();
+        assert_eq!(mono.as_rgb8(), &[7, 7, 7, 8, 8, 8]);
+        assert!(raw_to_canvas(&img("32FC1", 8, vec![0; 8])).is_err());
+    }
+
+    #[test]
+    fn depth_shades_near_bright_and_invalid_black() {
+        let k = PinholeIntrinsics::new(10.0, 10.0, 1.0, 0.0, 3, 1).unwrap();
+        let c = shaded_depth(&DepthBuffer::Millimetres(vec![500, 1000, 0]), &k).unwrap();
+        assert_eq!(c.pixel(0, 0), Some([240; 3]));
+        assert_eq!(c.pixel(1, 0), Some([40; 3]));
+        assert_eq!(c.pixel(2, 0), Some([0; 3]));
+    }
+}
