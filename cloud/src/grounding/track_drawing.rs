@@ -233,7 +233,9 @@ fn draw_legend(canvas: &mut Canvas, title: &str, colors: &[(String, Rgb)]) {
     }
 }
 
-/// The depth image as grey: near bright, far dark, invalid pixels black.
+/// The depth image as grey: Lambert shading of the surface normals from depth gradients
+/// (a light above-left of the camera) mixed with a near-bright depth ramp over the 2nd–98th
+/// percentiles; invalid pixels black. Shapes read even where depth varies little.
 fn shaded_depth(depth: &DepthBuffer, k: &PinholeIntrinsics) -> Result<Canvas, RenderError> {
     let metres: Vec<Option<f64>> = match depth {
         DepthBuffer::Millimetres(d) => d
@@ -245,23 +247,53 @@ fn shaded_depth(depth: &DepthBuffer, k: &PinholeIntrinsics) -> Result<Canvas, Re
             .map(|&m| (m.is_finite() && m > 0.0).then_some(f64::from(m)))
             .collect(),
     };
-    let (lo, hi) = metres
-        .iter()
-        .flatten()
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &m| {
-            (lo.min(m), hi.max(m))
+    let (w, h) = (k.width, k.height);
+    if metres.len() != w * h {
+        return Err(RenderError::BufferLength {
+            width: w,
+            height: h,
+            expected: w * h,
+            found: metres.len(),
         });
+    }
+    let mut valid: Vec<f64> = metres.iter().flatten().copied().collect();
+    valid.sort_by(f64::total_cmp);
+    let at = |q: f64| -> f64 {
+        let i = (valid.len().saturating_sub(1) as f64 * q).round() as usize;
+        valid.get(i).copied().unwrap_or(0.0)
+    };
+    let (lo, hi) = (at(0.02), at(0.98));
     let span = (hi - lo).max(1e-6);
-    let rgb = metres
-        .iter()
-        .flat_map(|m| {
-            let g = m.map_or(0, |m| {
-                (40.0 + 200.0 * (1.0 - (m - lo) / span)).round() as u8
-            });
-            [g, g, g]
-        })
-        .collect();
-    Canvas::from_rgb8(k.width, k.height, rgb)
+    let z = |x: usize, y: usize| metres[y * w + x];
+    // Towards the light, camera frame (x right, y down, z forward).
+    let light = nalgebra::Vector3::new(-0.4, -0.6, -1.0).normalize();
+    let mut rgb = Vec::with_capacity(3 * w * h);
+    for y in 0..h {
+        for x in 0..w {
+            let Some(m) = z(x, y) else {
+                rgb.extend_from_slice(&[0, 0, 0]);
+                continue;
+            };
+            // Central differences where both neighbours are valid, one-sided otherwise.
+            let slope = |a: Option<f64>, b: Option<f64>, step_px: f64, f: f64| -> f64 {
+                match (a, b) {
+                    (Some(a), Some(b)) => (b - a) / step_px * f / m,
+                    _ => 0.0,
+                }
+            };
+            let (xl, xr) = (x.saturating_sub(1), (x + 1).min(w - 1));
+            let (yu, yd) = (y.saturating_sub(1), (y + 1).min(h - 1));
+            let dzdx = slope(z(xl, y), z(xr, y), (xr - xl).max(1) as f64, k.fx);
+            let dzdy = slope(z(x, yu), z(x, yd), (yd - yu).max(1) as f64, k.fy);
+            // The surface z(X, Y) has the camera-facing normal (∂z/∂X, ∂z/∂Y, −1).
+            let normal = nalgebra::Vector3::new(dzdx, dzdy, -1.0).normalize();
+            let lambert = normal.dot(&light).max(0.0);
+            let near = 1.0 - ((m - lo) / span).clamp(0.0, 1.0);
+            let g = (30.0 + 220.0 * (0.4 * near + 0.6 * lambert)).round() as u8;
+            rgb.extend_from_slice(&[g, g, g]);
+        }
+    }
+    Canvas::from_rgb8(w, h, rgb)
 }
 
 /// The colour image logged at `log_time_ns` on [`COLOR_TOPIC`], as a canvas of the camera's
@@ -373,10 +405,18 @@ mod tests {
 
     #[test]
     fn depth_shades_near_bright_and_invalid_black() {
-        let k = PinholeIntrinsics::new(10.0, 10.0, 1.0, 0.0, 3, 1).unwrap();
-        let c = shaded_depth(&DepthBuffer::Millimetres(vec![500, 1000, 0]), &k).unwrap();
-        assert_eq!(c.pixel(0, 0), Some([240; 3]));
-        assert_eq!(c.pixel(1, 0), Some([40; 3]));
-        assert_eq!(c.pixel(2, 0), Some([0; 3]));
+        // A wall facing the camera at 0.5 m, a step back to 1 m, an invalid pixel.
+        let k = PinholeIntrinsics::new(10.0, 10.0, 3.0, 0.0, 7, 1).unwrap();
+        let mm = vec![500, 500, 500, 1000, 1000, 1000, 0];
+        let c = shaded_depth(&DepthBuffer::Millimetres(mm), &k).unwrap();
+        let g = |x| c.pixel(x, 0).unwrap()[0];
+        assert_eq!(g(0), g(1), "a flat wall shades evenly");
+        assert_eq!(g(4), g(5));
+        assert!(g(0) > g(5) + 50, "near {} vs far {}", g(0), g(5));
+        assert_eq!(c.pixel(6, 0), Some([0; 3]));
+        // A frontal wall faces the light at cos = 1/|(−0.4, −0.6, −1)|.
+        let lambert = 1.0 / (0.16f64 + 0.36 + 1.0).sqrt();
+        assert_eq!(f64::from(g(5)), (30.0 + 220.0 * 0.6 * lambert).round());
+        assert!(shaded_depth(&DepthBuffer::Millimetres(vec![1; 3]), &k).is_err());
     }
 }
