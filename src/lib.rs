@@ -4,4 +4,5 @@
 pub mod demo;
 pub mod env;
 pub mod inspect;
+pub mod ground_png;
 pub mod sim;
