@@ -3,4 +3,5 @@
 
 pub mod demo;
 pub mod env;
+pub mod reasoner_cli;
 pub mod sim;

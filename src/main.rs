@@ -19,6 +19,10 @@ struct Cli {
     /// ~/.local/share/fmimic.
     #[arg(long, global = true, value_name = "DIR")]
     data: Option<PathBuf>,
+    /// Reasoner config (TOML, see infra/reasoner.toml): offline (default) or an
+    /// OpenAI-compatible server.
+    #[arg(long, global = true, value_name = "FILE", env = "FMIMIC_REASONER")]
+    reasoner: Option<PathBuf>,
     #[command(subcommand)]
     command: Command,
 }
@@ -112,6 +116,7 @@ fn main() -> ExitCode {
 
 fn run(cli: Cli) -> Result<ExitCode> {
     let data_dir = env::data_dir(cli.data.as_deref());
+    let reasoner_file = cli.reasoner.clone();
     match cli.command {
         Command::Demo {
             tasks,
@@ -163,11 +168,12 @@ fn run(cli: Cli) -> Result<ExitCode> {
             eval,
         } => {
             let params = fmimic_cloud::grounding::GroundingParams::default();
+            let reasoner = fmimic::reasoner_cli::reasoner(reasoner_file.as_deref(), &data_dir)?;
             let (grounded, timings) = fmimic_cloud::grounding::ground(
                 &demo,
                 task.as_deref(),
                 &params,
-                &fmimic_cloud::reasoner::OfflineReasoner::default(),
+                reasoner.as_ref(),
             )?;
             let dir = data_dir.join("grounded");
             std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
