@@ -106,6 +106,19 @@ rotation_xyzw: unit quaternion}; lengths are in metres, times in seconds. Object
 identifiers: copy them exactly, never invent new ones. Answer with exactly one JSON object \
 that follows the required schema, no other text.";
 
+/// What a skill program may use: the script API the offline reasoner's programs use
+/// (`reasoner/offline/trajectory_families`).
+const PROGRAM_CONTRACT: &str = "Skill programs are Rhai scripts (program.language \"rhai\"). \
+A script sees master and slave, each with size: the bounding-box edge lengths [x, y, z] in \
+metres. It builds poses with pose(x, y, z) and pose_axis_angle(x, y, z, ax, ay, az, angle_rad), \
+composes them with *, and its last expression is the array of waypoint(t_s, pose): the slave \
+keypoint in the master keypoint frame at time t_s. The part that computes parameters from \
+master and slave is f_p, the loop that generates the waypoints is f_s. Example (a line): \
+let p0 = [0.0, 0.0, -0.05]; let p1 = [0.0, 0.0, (0.5 * master.size[2])]; let n = 20; \
+let out = []; for i in 0..n { let s = i.to_float() / (n - 1).to_float(); \
+out.push(waypoint(2.0 * s, pose(p0[0] + (p1[0] - p0[0]) * s, p0[1] + (p1[1] - p0[1]) * s, \
+p0[2] + (p1[2] - p0[2]) * s))); } out";
+
 fn system(step: &str) -> String {
     format!("{PREAMBLE}\n\n{step}")
 }
@@ -225,15 +238,16 @@ demonstration the waypoints chi: the slave keypoint's pose in the master keypoin
 time (compressed). demo_objects holds each demonstration's master and slave properties. When \
 an image is attached it shows the waypoint paths drawn on the master object. (1) State the \
 semantic constraint (semantic.text: one sentence; semantic.groups: the parts it names). \
-(2) Write the geometric constraint as a skill program (program.source) with two functions: \
+(2) Write the geometric constraint as a skill program (program.source) in two parts: \
 f_p derives the trajectory parameters from the object properties, f_s uses them to generate \
 the sequence of slave waypoints in the master keypoint frame, so that the motion carries over \
 to objects of other sizes and placements; name its trajectory family (program.family, for \
-example line, spiral, rotation_about_axis) and its language (program.language). \
+example line, spiral, rotation_about_axis). \
 (3) high_precision is true when the motion needs contact refinement before its constrained \
 part (an insertion with about 1 mm clearance). When feedback is given, your previous program \
 was rejected for that reason: correct it.",
-        ),
+        ) + "\n\n"
+            + PROGRAM_CONTRACT,
         user: user("Derive the constraints of this manipulation.", &values),
         request: values,
         images,
@@ -297,7 +311,8 @@ reference's intent on the new objects (coverage, contact, orientation, clearance
 does, answer converged true with the semantic constraint and program unchanged. Otherwise \
 revise them (for example move a spiral's centre and shrink its radius so that it avoids a \
 handle), answer converged false, and say in note what you changed and why.",
-        ),
+        ) + "\n\n"
+            + PROGRAM_CONTRACT,
         user: user("Compare and revise this adaptation.", &values),
         request: values,
         images,
@@ -367,6 +382,33 @@ mod tests {
         assert_ne!(keyed, grasp_grouping(&other).unwrap().keyed_request());
         let none = grouping_request(None);
         assert!(grasp_grouping(&none).unwrap().images.is_empty());
+    }
+
+    #[test]
+    fn program_writing_prompts_state_the_script_api() {
+        let r = ComparisonRequest {
+            subtask_text: "brush the pan".into(),
+            iteration: 1,
+            reference_master: grouping_request(None).object,
+            reference_slave: grouping_request(None).object,
+            reference_semantic: Default::default(),
+            reference_waypoints: Vec::new(),
+            master: grouping_request(None).object,
+            slave: grouping_request(None).object,
+            semantic: Default::default(),
+            program: fmimic_shared::model::SkillProgram {
+                language: fmimic_shared::model::ProgramLanguage::Rhai,
+                source: String::new(),
+                family: "line".into(),
+            },
+            waypoints: Vec::new(),
+            image_png: None,
+        };
+        let p = comparison(&r).unwrap();
+        assert!(p.system.starts_with(PREAMBLE));
+        assert!(p.system.contains("Step: iterative comparison"));
+        assert!(p.system.ends_with(PROGRAM_CONTRACT));
+        assert!(PROGRAM_CONTRACT.contains("waypoint(t_s, pose)"));
     }
 
     #[test]

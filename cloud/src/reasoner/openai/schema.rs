@@ -53,7 +53,8 @@ fn semantic() -> Value {
 
 fn program() -> Value {
     object(json!({
-        "language": one_of_strings(&["rhai", "starlark"]),
+        // Only Rhai programs run in the sandbox.
+        "language": one_of_strings(&["rhai"]),
         "source": string(),
         "family": string(),
     }))
