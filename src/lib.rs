@@ -5,4 +5,5 @@ pub mod demo;
 pub mod env;
 pub mod inspect;
 pub mod ground_png;
+pub mod reasoner_cli;
 pub mod sim;
