@@ -3,11 +3,14 @@
 //! the gripper pose track (from hand keypoints or a gripper channel) and object pose tracks
 //! against object models from the recording.
 
+pub mod banded_cholesky;
 pub mod evaluation;
 pub mod ground;
 pub mod interaction_estimation;
 pub mod object_model;
 pub mod object_pose_tracking;
+pub mod pose_smoothing;
+pub mod se3;
 pub mod subtask_recognition;
 pub mod task_recognition;
 pub mod video_parsing;
@@ -21,6 +24,9 @@ pub use interaction_estimation::{
 };
 pub use object_model::ObjectModel;
 pub use object_pose_tracking::{ObjectTracker, PoseError, PoseEstimate, TrackerParams, pose_error};
+pub use pose_smoothing::{
+    PoseMeasurement, SmoothedTrack, SmoothingError, SmoothingParams, smooth_track,
+};
 pub use subtask_recognition::{SubtaskLabel, recognize_subtasks, release_gap_frames};
 pub use video_parsing::{
     ContactInterval, VideoParser, VideoParsingError, VideoParsingParams, contact_markers,
