@@ -12,30 +12,54 @@ use fmimic_shared::geometry::GeometryError;
 use fmimic_shared::model::{ContentHash, GroundedDemo, Segment, TimedPose};
 use fmimic_shared::reasoner::Reasoner;
 use fmimic_shared::validate::{SCHEMA_VERSION, Validate, ValidationError};
-use nalgebra::Isometry3;
+use nalgebra::{Isometry3, Point3};
+use rayon::prelude::*;
 use thiserror::Error;
 
 use super::interaction_estimation::{HandPoseError, gripper_in_camera};
 use super::object_model::ObjectModel;
-use super::object_pose_tracking::{ObjectTracker, TrackerParams};
+use super::object_pose_tracking::{ObjectTracker, PoseEstimate, TrackerParams, track_sequence};
+use super::pose_smoothing::{PoseMeasurement, SmoothingError, SmoothingParams, smooth_track};
 use super::subtask_recognition::{recognize_subtasks, release_gap_frames};
 use super::task_recognition::recognize_task;
-use super::video_parsing::{VideoParsingError, VideoParsingParams, parse_video};
-use crate::ingest::{ChannelMap, DemoMetadata, FrameReader, IngestError, read_demo_metadata};
+use super::video_parsing::{VideoParser, VideoParsingError, VideoParsingParams};
+use crate::ingest::{
+    ChannelMap, DemoMetadata, FrameReader, IngestError, ObjectDescription, read_demo_metadata,
+};
 
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone)]
 pub struct GroundingParams {
     pub video: VideoParsingParams,
     pub tracker: TrackerParams,
+    /// Smoothing of the object tracks; `None` keeps the raw ICP poses.
+    pub smoothing: Option<SmoothingParams>,
+    /// Objects are tracked on every `tracking_stride`-th frame (and the last); the smoother
+    /// fills the frames in between from the motion prior.
+    pub tracking_stride: u64,
+}
+
+impl Default for GroundingParams {
+    fn default() -> Self {
+        Self {
+            video: VideoParsingParams::default(),
+            tracker: TrackerParams::default(),
+            smoothing: Some(SmoothingParams::default()),
+            tracking_stride: 1,
+        }
+    }
 }
 
 /// Wall time of each step, seconds.
 #[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
 pub struct GroundingTimings {
     pub task_recognition: f64,
+    /// Decoding the recording's frames (one pass, shared by the steps below).
+    pub frame_reading: f64,
     pub video_parsing: f64,
     pub subtask_recognition: f64,
+    /// Object points, global registration and ICP tracking (parallel over objects).
     pub interaction_estimation: f64,
+    pub pose_smoothing: f64,
     pub total: f64,
 }
 
@@ -66,6 +90,13 @@ pub enum GroundingError {
         path: PathBuf,
         #[source]
         source: fmimic_shared::reasoner::ReasonerError,
+    },
+    #[error("{path}: smoothing the track of {object}: {source}")]
+    Smoothing {
+        path: PathBuf,
+        object: String,
+        #[source]
+        source: SmoothingError,
     },
     #[error("{path}: the grounded demo is invalid: {source}")]
     Invalid {
@@ -100,6 +131,15 @@ pub fn demonstrator_entity(metadata: &DemoMetadata, params: &VideoParsingParams)
         .iter()
         .find(|h| metadata.mask_labels.values().any(|l| l == *h))
         .cloned()
+}
+
+/// At most `max` points, uniformly strided.
+fn strided(points: Vec<Point3<f64>>, max: usize) -> Vec<Point3<f64>> {
+    if points.len() <= max {
+        return points;
+    }
+    let step = points.len().div_ceil(max.max(1));
+    points.into_iter().step_by(step).collect()
 }
 
 /// Reads and parses a recording's `fmimic` metadata record.
@@ -145,53 +185,32 @@ pub fn ground(
     let task_text = Some(recognition.task_text);
     let task_recognition = t.elapsed().as_secs_f64();
 
-    // Video parsing: contact markers t_b / t_e and segments (paper eq. for t_b, t_e).
-    let t = Instant::now();
-    let intervals = parse_video(path, params.video.clone())?;
-    let video_parsing = t.elapsed().as_secs_f64();
-
-    // Subtask recognition: phase, master, slave, text per segment.
-    let t = Instant::now();
-    let gap = release_gap_frames(metadata.fps.unwrap_or(30.0));
-    let labels = recognize_subtasks(&intervals, &hand, task_text.as_deref(), gap);
-    let subtask_recognition = t.elapsed().as_secs_f64();
-
-    // Interaction estimation: ξ_G for every frame, ξ_O for the objects the segments involve.
-    let t = Instant::now();
-    let mut trackers: BTreeMap<String, (u16, ObjectTracker)> = BTreeMap::new();
-    for label in &labels {
-        for name in [&label.master, &label.slave] {
-            if trackers.contains_key(name) || *name == hand {
-                continue;
-            }
-            let Some(object) = metadata.objects.iter().find(|o| &o.name == name) else {
-                continue;
-            };
-            let model = ObjectModel::from_description(object).map_err(|source| {
-                GroundingError::Geometry {
-                    path: path.to_owned(),
-                    frame: 0,
-                    source,
-                }
-            })?;
-            let tracker = ObjectTracker::new(model, params.tracker).map_err(|source| {
-                GroundingError::Geometry {
-                    path: path.to_owned(),
-                    frame: 0,
-                    source,
-                }
-            })?;
-            trackers.insert(name.clone(), (object.mask_id, tracker));
-        }
-    }
+    // One pass over the frames. Video parsing: contact markers t_b / t_e and segments (paper
+    // eq. for t_b, t_e). The same pass keeps ξ_G and each object's observed points for
+    // interaction estimation, so the recording is decoded once.
+    let mut parser = VideoParser::new(&metadata.mask_labels, params.video.clone())?;
+    let candidates: Vec<&ObjectDescription> = metadata
+        .objects
+        .iter()
+        .filter(|o| !not_objects.contains(&o.name))
+        .collect();
+    let stride = params.tracking_stride.max(1);
+    let mut clouds: Vec<Vec<(u64, Vec<Point3<f64>>)>> = vec![Vec::new(); candidates.len()];
+    let mut frame_times: BTreeMap<u64, f64> = BTreeMap::new();
     let mut gripper_track: BTreeMap<u64, TimedPose> = BTreeMap::new();
-    let mut object_tracks: BTreeMap<String, BTreeMap<u64, TimedPose>> = BTreeMap::new();
     let mut world_from_camera: Option<Isometry3<f64>> = None;
     let mut frames = 0u64;
+    let (mut video_parsing, mut object_points) = (0.0, 0.0);
+    let pass = Instant::now();
+    let last_frame = metadata.frames.map(|n| n.saturating_sub(1));
     for frame in FrameReader::open(path, ChannelMap::default(), false)? {
         let frame = frame?;
         frames += 1;
+        let t = Instant::now();
+        parser.push(&frame)?;
+        video_parsing += t.elapsed().as_secs_f64();
         let t_s = frame.log_time_ns as f64 * 1e-9;
+        frame_times.insert(frame.index, t_s);
         if frame.index == 0 {
             world_from_camera = frame.world_from_camera;
         }
@@ -203,34 +222,112 @@ pub fn ground(
         if let Some((pose, _)) = gripper {
             gripper_track.insert(frame.index, TimedPose { t_s, pose });
         }
-        if trackers.is_empty() {
+        if frame.index % stride != 0 && Some(frame.index) != last_frame {
             continue;
         }
-        for (name, (mask_id, tracker)) in &mut trackers {
-            let geometry = |source| GroundingError::Geometry {
-                path: path.to_owned(),
-                frame: frame.index,
-                source,
-            };
-            let Some(points) = frame.points_of(*mask_id) else {
+        let t = Instant::now();
+        for (object, cloud) in candidates.iter().zip(&mut clouds) {
+            let Some(points) = frame.points_of(object.mask_id) else {
                 return Err(metadata_error(format!(
                     "frame {} has no instance mask",
                     frame.index
                 )));
             };
-            let points = points.map_err(geometry)?;
-            if let Some(estimate) = tracker.track(&points).map_err(geometry)? {
-                object_tracks.entry(name.clone()).or_default().insert(
-                    frame.index,
-                    TimedPose {
-                        t_s,
-                        pose: estimate.camera_from_object,
-                    },
-                );
+            let points = points.map_err(|source| GroundingError::Geometry {
+                path: path.to_owned(),
+                frame: frame.index,
+                source,
+            })?;
+            cloud.push((frame.index, strided(points, params.tracker.max_icp_points)));
+        }
+        object_points += t.elapsed().as_secs_f64();
+    }
+    let frame_reading = pass.elapsed().as_secs_f64() - video_parsing - object_points;
+    let t = Instant::now();
+    let intervals = parser.finish()?;
+    video_parsing += t.elapsed().as_secs_f64();
+
+    // Subtask recognition: phase, master, slave, text per segment.
+    let t = Instant::now();
+    let gap = release_gap_frames(metadata.fps.unwrap_or(30.0));
+    let labels = recognize_subtasks(&intervals, &hand, task_text.as_deref(), gap);
+    let subtask_recognition = t.elapsed().as_secs_f64();
+
+    // Interaction estimation: ξ_O for the objects the segments involve, one object per task.
+    let t = Instant::now();
+    let mut involved: Vec<usize> = Vec::new();
+    for label in &labels {
+        for name in [&label.master, &label.slave] {
+            if let Some(i) = candidates.iter().position(|o| &o.name == name)
+                && !involved.contains(&i)
+            {
+                involved.push(i);
             }
         }
     }
-    let interaction_estimation = t.elapsed().as_secs_f64();
+    let geometry = |frame: u64| {
+        move |source| GroundingError::Geometry {
+            path: path.to_owned(),
+            frame,
+            source,
+        }
+    };
+    let raw_tracks: Vec<(usize, Vec<(u64, PoseEstimate)>)> = involved
+        .par_iter()
+        .map(|&i| {
+            let model = ObjectModel::from_description(candidates[i]).map_err(geometry(0))?;
+            let mut tracker = ObjectTracker::new(model, params.tracker).map_err(geometry(0))?;
+            let track = track_sequence(&mut tracker, &clouds[i])
+                .map_err(|(frame, source)| geometry(frame)(source))?;
+            Ok((i, track))
+        })
+        .collect::<Result<_, GroundingError>>()?;
+    let interaction_estimation = object_points + t.elapsed().as_secs_f64();
+
+    // Smoothing of each ξ_O (factor graph with a motion prior), then the poses of the frames
+    // that were tracked or skipped by the stride; frames where the object was lost stay out.
+    let t = Instant::now();
+    let frame_period_s = 1.0 / metadata.fps.filter(|f| *f > 0.0).unwrap_or(30.0);
+    let mut object_tracks: BTreeMap<String, BTreeMap<u64, TimedPose>> = BTreeMap::new();
+    for (i, track) in &raw_tracks {
+        let attempted: std::collections::BTreeSet<u64> =
+            clouds[*i].iter().map(|(f, _)| *f).collect();
+        let found: std::collections::BTreeSet<u64> = track.iter().map(|(f, _)| *f).collect();
+        let poses: Vec<(u64, Isometry3<f64>)> = match &params.smoothing {
+            Some(smoothing) => {
+                let measurements: Vec<PoseMeasurement> = track
+                    .iter()
+                    .map(|(frame, e)| PoseMeasurement {
+                        frame: *frame,
+                        camera_from_object: e.camera_from_object,
+                        fitness: e.fitness.clamp(1e-3, 1.0),
+                    })
+                    .collect();
+                smooth_track(&measurements, frame_period_s, smoothing)
+                    .map_err(|source| GroundingError::Smoothing {
+                        path: path.to_owned(),
+                        object: candidates[*i].name.clone(),
+                        source,
+                    })?
+                    .poses
+            }
+            None => track
+                .iter()
+                .map(|(f, e)| (*f, e.camera_from_object))
+                .collect(),
+        };
+        let out = object_tracks
+            .entry(candidates[*i].name.clone())
+            .or_default();
+        for (frame, pose) in poses {
+            if (found.contains(&frame) || !attempted.contains(&frame))
+                && let Some(&t_s) = frame_times.get(&frame)
+            {
+                out.insert(frame, TimedPose { t_s, pose });
+            }
+        }
+    }
+    let pose_smoothing = t.elapsed().as_secs_f64();
 
     let slice =
         |track: Option<&BTreeMap<u64, TimedPose>>, begin: u64, end: u64| -> Vec<TimedPose> {
@@ -270,9 +367,11 @@ pub fn ground(
     })?;
     let timings = GroundingTimings {
         task_recognition,
+        frame_reading,
         video_parsing,
         subtask_recognition,
         interaction_estimation,
+        pose_smoothing,
         total: started.elapsed().as_secs_f64(),
     };
     Ok((demo, timings))

@@ -31,6 +31,13 @@ pub struct TrackerParams {
     pub tracking_distance_m: f64,
     /// Observed points used per ICP step at most (uniformly strided).
     pub max_icp_points: usize,
+    /// Detection screens every start (RANSAC hypotheses, cube rotations) by ICP on this many
+    /// observed points, then refines the best `refined_starts` on `max_icp_points`. Fewer
+    /// screening points are faster but pick the wrong flip of a plate more often (measured on
+    /// put_fruit_on_plate at 640×480: 300 points gave a 16 mm median error), so the default
+    /// screens on all of them.
+    pub screening_points: usize,
+    pub refined_starts: usize,
 }
 
 impl Default for TrackerParams {
@@ -43,6 +50,8 @@ impl Default for TrackerParams {
             hypotheses: 6,
             tracking_distance_m: 0.01,
             max_icp_points: 3000,
+            screening_points: 3000,
+            refined_starts: 1,
         }
     }
 }
@@ -67,6 +76,11 @@ pub struct ObjectTracker {
     last: Option<PoseEstimate>,
     /// The estimate before `last`, for the constant-velocity prediction.
     previous: Option<PoseEstimate>,
+    /// Global registrations run so far (the first detection and every re-detection).
+    detections: usize,
+    /// The model's downsampled cloud and FPFH features, computed once.
+    model_down: PointCloud,
+    model_features: Vec<fmimic_shared::geometry::FpfhFeature>,
 }
 
 fn strided(points: &[Point3<f64>], max: usize) -> Vec<Point3<f64>> {
@@ -79,6 +93,17 @@ impl ObjectTracker {
         let target = RegistrationTarget::new(model.points_in_object.clone())?;
         let voxel_m = (model.diameter_m * params.voxel_fraction)
             .clamp(params.voxel_min_m, params.voxel_max_m);
+        // The model keeps its exact face normals (PCA signs would be wrong on concave parts).
+        let model_down = voxel_downsample(&model.points_in_object, voxel_m)?;
+        let model_tree = KdTree3::new(&model_down.points)?;
+        let model_features = compute_fpfh(
+            &model_down,
+            &model_tree,
+            &FpfhParams {
+                radius: 5.0 * voxel_m,
+                max_neighbours: 100,
+            },
+        )?;
         Ok(Self {
             model,
             target,
@@ -86,11 +111,19 @@ impl ObjectTracker {
             voxel_m,
             last: None,
             previous: None,
+            detections: 0,
+            model_down,
+            model_features,
         })
     }
 
     pub fn model(&self) -> &ObjectModel {
         &self.model
+    }
+
+    /// Global registrations run so far (the first detection and every re-detection).
+    pub fn detections(&self) -> usize {
+        self.detections
     }
 
     /// The latest estimate.
@@ -124,6 +157,21 @@ impl ObjectTracker {
         object_from_camera: &Isometry3<f64>,
         distance: f64,
     ) -> Result<PoseEstimate, GeometryError> {
+        self.refine_on(
+            observed,
+            object_from_camera,
+            distance,
+            self.params.max_icp_points,
+        )
+    }
+
+    fn refine_on(
+        &self,
+        observed: &[Point3<f64>],
+        object_from_camera: &Isometry3<f64>,
+        distance: f64,
+        max_points: usize,
+    ) -> Result<PoseEstimate, GeometryError> {
         let params = IcpParams {
             max_correspondence_distance: distance,
             kernel: RobustKernel::Huber { k: distance / 2.0 },
@@ -132,7 +180,7 @@ impl ObjectTracker {
                 ..IcpConvergence::default()
             },
         };
-        let source = strided(observed, self.params.max_icp_points);
+        let source = strided(observed, max_points);
         let r = icp_point_to_plane(&source, &self.target, object_from_camera, &params)?;
         Ok(PoseEstimate {
             camera_from_object: r.target_from_source.inverse(),
@@ -146,12 +194,15 @@ impl ObjectTracker {
         &self,
         observed: &[Point3<f64>],
         object_from_camera: &Isometry3<f64>,
+        max_points: usize,
     ) -> Result<PoseEstimate, GeometryError> {
-        let coarse = self.refine(observed, object_from_camera, 1.5 * self.voxel_m)?;
-        self.refine(
+        let coarse =
+            self.refine_on(observed, object_from_camera, 1.5 * self.voxel_m, max_points)?;
+        self.refine_on(
             observed,
             &coarse.camera_from_object.inverse(),
             0.5 * self.voxel_m,
+            max_points,
         )
     }
 
@@ -168,30 +219,31 @@ impl ObjectTracker {
                 required: self.params.min_points,
             });
         }
+        self.detections += 1;
         let observed = PointCloud::new(points_in_camera.to_vec());
         let (source_down, source_features) = prepare_features(
             &observed,
             &self.register_params(NormalOrientation::TowardViewpoint(Point3::origin())),
         )?;
-        // The model keeps its exact face normals (PCA signs would be wrong on concave parts).
-        let target_down = voxel_downsample(&self.model.points_in_object, self.voxel_m)?;
-        let target_tree = KdTree3::new(&target_down.points)?;
-        let target_features = compute_fpfh(
-            &target_down,
-            &target_tree,
-            &self.register_params(NormalOrientation::Unoriented).fpfh,
-        )?;
+        let (target_down, target_features) = (&self.model_down, &self.model_features);
         // A partial view matches its model less cleanly than two full clouds do: several RANSAC
-        // hypotheses, each refined, and the one the observation supports best wins.
-        let mut best: Option<PoseEstimate> = None;
+        // hypotheses, each refined, and the one the observation supports best wins. Every start
+        // is screened on a few observed points; the best few are refined on all of them.
+        let screen = strided(points_in_camera, self.params.screening_points);
+        let mut starts: Vec<PoseEstimate> = Vec::new();
         let voxel_m = self.voxel_m;
-        let consider = |best: &mut Option<PoseEstimate>, candidate: Option<PoseEstimate>| {
-            let score = |e: &PoseEstimate| e.fitness - e.inlier_rmse_m / voxel_m;
-            if let Some(c) = candidate
-                && best.as_ref().is_none_or(|b| score(&c) > score(b))
-            {
-                *best = Some(c);
+        let score = |e: &PoseEstimate| e.fitness - e.inlier_rmse_m / voxel_m;
+        let consider = |starts: &mut Vec<PoseEstimate>, candidate: Option<PoseEstimate>| {
+            if let Some(c) = candidate {
+                starts.push(c);
             }
+        };
+        // The fitness of the best-scoring start.
+        let best_fitness = |starts: &Vec<PoseEstimate>| {
+            starts
+                .iter()
+                .max_by(|a, b| score(a).total_cmp(&score(b)))
+                .map_or(0.0, |e| e.fitness)
         };
         for seed in 0..self.params.hypotheses.max(1) {
             let mut global_params = self.register_params(NormalOrientation::Unoriented).global;
@@ -199,8 +251,8 @@ impl ObjectTracker {
             let global = match global_registration(
                 &source_down,
                 &source_features,
-                &target_down,
-                &target_features,
+                target_down,
+                target_features,
                 &global_params,
             ) {
                 Ok(g) => g,
@@ -208,16 +260,18 @@ impl ObjectTracker {
                 Err(e) => return Err(e),
             };
             consider(
-                &mut best,
-                lost_as_none(
-                    self.refine_coarse_to_fine(points_in_camera, &global.target_from_source),
-                )?,
+                &mut starts,
+                lost_as_none(self.refine_coarse_to_fine(
+                    &screen,
+                    &global.target_from_source,
+                    screen.len(),
+                ))?,
             );
         }
         // Small or symmetric objects give FPFH little to match: when no hypothesis explains the
         // view well, start ICP from the 24 rotations of the cube group, each also turned about
         // the viewing axis, with the model centred behind the observed surface.
-        if best.as_ref().is_none_or(|b| b.fitness < 0.9) {
+        if best_fitness(&starts) < 0.9 {
             let observed_centroid = fmimic_shared::geometry::centroid(points_in_camera).ok_or(
                 GeometryError::EmptyInput {
                     what: "object pose initialisation",
@@ -241,13 +295,36 @@ impl ObjectTracker {
                     let camera_from_object =
                         Isometry3::from_parts(t.into(), camera_from_object_rotation);
                     consider(
-                        &mut best,
+                        &mut starts,
                         lost_as_none(self.refine_coarse_to_fine(
-                            points_in_camera,
+                            &screen,
                             &camera_from_object.inverse(),
+                            screen.len(),
                         ))?,
                     );
                 }
+            }
+        }
+        starts.sort_by(|a, b| score(b).total_cmp(&score(a)));
+        // Screened on every point ICP would use: the best start is final as it is.
+        let screened_on_all =
+            screen.len() >= strided(points_in_camera, self.params.max_icp_points).len();
+        let mut best: Option<PoseEstimate> =
+            screened_on_all.then(|| starts.first().copied()).flatten();
+        for start in starts.iter().take(if screened_on_all {
+            0
+        } else {
+            self.params.refined_starts.max(1)
+        }) {
+            let refined = lost_as_none(self.refine_coarse_to_fine(
+                points_in_camera,
+                &start.camera_from_object.inverse(),
+                self.params.max_icp_points,
+            ))?;
+            if let Some(r) = refined
+                && best.as_ref().is_none_or(|b| score(&r) > score(b))
+            {
+                best = Some(r);
             }
         }
         let estimate = best.ok_or(GeometryError::NoConsensus {
@@ -315,6 +392,22 @@ impl ObjectTracker {
         }
         Ok(estimate)
     }
+}
+
+/// Tracks an object through its observed clouds `(frame index, points in camera)` in frame
+/// order: the first detection initialises, then frame to frame. Frames where the object is not
+/// found are left out; an error names the frame it came from.
+pub fn track_sequence(
+    tracker: &mut ObjectTracker,
+    clouds: &[(u64, Vec<Point3<f64>>)],
+) -> Result<Vec<(u64, PoseEstimate)>, (u64, GeometryError)> {
+    let mut out = Vec::with_capacity(clouds.len());
+    for (frame, points) in clouds {
+        if let Some(estimate) = tracker.track(points).map_err(|e| (*frame, e))? {
+            out.push((*frame, estimate));
+        }
+    }
+    Ok(out)
 }
 
 /// The 24 proper rotations of the cube (the octahedral group).

@@ -2,24 +2,28 @@
 //! a factor graph over the poses X_k of consecutive frames, solved by Levenberg–Marquardt on
 //! SE(3) with the right perturbation X ← X · Exp(δ) (tangent `[ω; v]`, as GTSAM's Pose3).
 //!
-//! - Unary factors, one per ICP estimate Z_k: r = Log(Z_k⁻¹ X_k), whitened by σ / fitness
-//!   (a poorly supported ICP pose counts less), under a Huber loss on the whitened norm, so
-//!   that a frame where ICP slipped does not drag its neighbours.
-//! - Motion prior (zero acceleration, i.e. constant velocity): for each three consecutive
-//!   frames, with Δ_a = X_{k−1}⁻¹ X_k and Δ_b = X_k⁻¹ X_{k+1}, r = Log(Δ_a⁻¹ Δ_b), whitened by
-//!   the acceleration σ × dt².
+//! Rotation and translation have factors of their own: a symmetric object (a plate, a ball)
+//! has no observable rotation about its axis, and its ICP rotation wanders there, which must not
+//! take the well-observed translation with it (one Huber loss over a joint SE(3) residual did).
 //!
-//! The cost Σ ρ_Huber(‖r_unary‖) + Σ ½‖r_motion‖² is exactly what GTSAM minimises for
-//! `PriorFactorPose3` with a robust Huber noise model plus a three-pose custom factor
+//! - Unary factors, two per ICP estimate Z_k: r_R = Log(R_Z⁻¹ R_k) and r_t = t_k − t_Z, each
+//!   whitened by σ / fitness (a poorly supported ICP pose counts less) under a Huber loss on
+//!   its whitened norm, so that a frame where ICP slipped does not drag its neighbours.
+//! - Motion prior (zero acceleration, i.e. constant velocity) on each three consecutive frames:
+//!   r_R = Log(ΔR_a⁻¹ ΔR_b) with ΔR_a = R_{k−1}⁻¹ R_k, ΔR_b = R_k⁻¹ R_{k+1}, and
+//!   r_t = t_{k+1} − 2 t_k + t_{k−1}, whitened by the acceleration σ × dt².
+//!
+//! The cost Σ ρ_Huber(‖r_unary‖) + Σ ½‖r_motion‖² is what GTSAM minimises for the same
+//! factors written as `CustomFactor`s with robust Huber and diagonal noise models
 //! (`infra/bench/reference_smoothing.py` checks that). A track is cut into chains at gaps
 //! longer than `max_gap_frames`; frames inside a chain without an estimate (occluded, or
 //! skipped by the tracker) get poses from the motion prior.
 
-use nalgebra::{Isometry3, Matrix6, Vector6};
+use nalgebra::{Isometry3, Matrix3, UnitQuaternion, Vector3};
 use thiserror::Error;
 
 use super::banded_cholesky::BandMatrix;
-use super::se3::{Tangent, adjoint, exp, log, right_jacobian_inverse};
+use super::se3::{Tangent, exp, log, so3_right_jacobian_inverse};
 
 /// Parameters of the smoother.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -119,23 +123,23 @@ fn check(params: &SmoothingParams) -> Result<(), SmoothingError> {
     Ok(())
 }
 
-/// Whitening of the two factor kinds: 1/σ per tangent component.
+/// 1/σ of the four factor kinds.
 #[derive(Debug, Clone, Copy)]
 struct Whitening {
-    unary: Vector6<f64>,
-    motion: Vector6<f64>,
+    rotation: f64,
+    translation: f64,
+    angular_acceleration: f64,
+    acceleration: f64,
     huber_k: f64,
 }
 
 impl Whitening {
     fn new(params: &SmoothingParams, dt: f64) -> Self {
-        let r = 1.0 / params.prior_sigma_rad;
-        let t = 1.0 / params.prior_sigma_m;
-        let a = 1.0 / (params.angular_acceleration_sigma_rad_s2 * dt * dt);
-        let l = 1.0 / (params.acceleration_sigma_m_s2 * dt * dt);
         Self {
-            unary: Vector6::new(r, r, r, t, t, t),
-            motion: Vector6::new(a, a, a, l, l, l),
+            rotation: 1.0 / params.prior_sigma_rad,
+            translation: 1.0 / params.prior_sigma_m,
+            angular_acceleration: 1.0 / (params.angular_acceleration_sigma_rad_s2 * dt * dt),
+            acceleration: 1.0 / (params.acceleration_sigma_m_s2 * dt * dt),
             huber_k: params.huber_k,
         }
     }
@@ -150,83 +154,122 @@ fn huber(e: f64, k: f64) -> (f64, f64) {
     }
 }
 
-/// The unary factors of a chain: (variable index, Z, whitening = 1/σ · fitness).
-type Unary = (usize, Isometry3<f64>, Vector6<f64>);
+/// One ICP estimate in the chain: variable index, Z, and the fitness scaling 1/σ.
+type Unary = (usize, Isometry3<f64>, f64);
 
-fn motion_residual(x: &[Isometry3<f64>], k: usize) -> (Tangent, Isometry3<f64>, Isometry3<f64>) {
-    let da = x[k - 1].inverse() * x[k];
-    let db = x[k].inverse() * x[k + 1];
+fn rotation_of(x: &Isometry3<f64>) -> Matrix3<f64> {
+    x.rotation.to_rotation_matrix().into_inner()
+}
+
+/// Unary residuals: r_R = Log(R_Z⁻¹ R_k), r_t = t_k − t_Z (camera frame).
+fn unary_residuals(x: &Isometry3<f64>, z: &Isometry3<f64>) -> (Vector3<f64>, Vector3<f64>) {
+    (
+        (z.rotation.inverse() * x.rotation).scaled_axis(),
+        x.translation.vector - z.translation.vector,
+    )
+}
+
+/// Motion residuals at k: r_R = Log(ΔR_a⁻¹ ΔR_b) with ΔR_a = R_{k−1}⁻¹ R_k, ΔR_b = R_k⁻¹ R_{k+1};
+/// r_t = t_{k+1} − 2 t_k + t_{k−1}. Also returns E = ΔR_a⁻¹ ΔR_b and ΔR_b.
+fn motion_residuals(
+    x: &[Isometry3<f64>],
+    k: usize,
+) -> (
+    Vector3<f64>,
+    Vector3<f64>,
+    UnitQuaternion<f64>,
+    UnitQuaternion<f64>,
+) {
+    let da = x[k - 1].rotation.inverse() * x[k].rotation;
+    let db = x[k].rotation.inverse() * x[k + 1].rotation;
     let e = da.inverse() * db;
-    (log(&e), e, db)
+    let t = |i: usize| x[i].translation.vector;
+    (e.scaled_axis(), t(k + 1) - t(k) * 2.0 + t(k - 1), e, db)
 }
 
 fn cost(x: &[Isometry3<f64>], unary: &[Unary], w: &Whitening) -> f64 {
     let mut c = 0.0;
-    for (k, z, wk) in unary {
-        let r = log(&(z.inverse() * x[*k])).component_mul(wk);
-        c += huber(r.norm(), w.huber_k).0;
+    for (k, z, fitness) in unary {
+        let (r_rot, r_t) = unary_residuals(&x[*k], z);
+        c += huber(r_rot.norm() * w.rotation * fitness, w.huber_k).0;
+        c += huber(r_t.norm() * w.translation * fitness, w.huber_k).0;
     }
     for k in 1..x.len().saturating_sub(1) {
-        c += 0.5
-            * motion_residual(x, k)
-                .0
-                .component_mul(&w.motion)
-                .norm_squared();
+        let (r_rot, r_t, _, _) = motion_residuals(x, k);
+        c += 0.5 * (r_rot * w.angular_acceleration).norm_squared();
+        c += 0.5 * (r_t * w.acceleration).norm_squared();
     }
     c
 }
 
-/// Adds wᵀ-weighted Jacobian products of one factor to the normal equations.
+/// Adds one whitened 3-D factor's Jacobian products to the normal equations; each block is
+/// (variable, offset of ω (0) or v (3) in its tangent, ∂r/∂ω or ∂r/∂v).
 fn accumulate(
     h: &mut BandMatrix,
     g: &mut [f64],
-    blocks: &[(usize, Matrix6<f64>)],
-    r: &Tangent,
+    blocks: &[(usize, usize, Matrix3<f64>)],
+    r: &Vector3<f64>,
     weight: f64,
 ) {
-    for (vi, ji) in blocks {
+    for (vi, oi, ji) in blocks {
         let jt_r = ji.transpose() * r * weight;
-        for a in 0..6 {
-            g[6 * vi + a] += jt_r[a];
+        let row = 6 * vi + oi;
+        for a in 0..3 {
+            g[row + a] += jt_r[a];
         }
-        for (vj, jj) in blocks {
-            if vj > vi {
+        for (vj, oj, jj) in blocks {
+            let col = 6 * vj + oj;
+            if col > row {
                 continue;
             }
             let block = ji.transpose() * jj * weight;
-            for a in 0..6 {
-                for b in 0..6 {
-                    h.add(6 * vi + a, 6 * vj + b, block[(a, b)]);
+            for a in 0..3 {
+                for b in 0..3 {
+                    if row + a >= col + b {
+                        h.add(row + a, col + b, block[(a, b)]);
+                    }
                 }
             }
         }
     }
 }
 
-/// Gauss–Newton normal equations (IRLS weights for the Huber factors) at x.
+/// Gauss–Newton normal equations (IRLS weights for the Huber factors) at x, for the right
+/// perturbation X ← X · Exp([ω; v]): δR = Exp(ω), δt = R v to first order.
 fn linearise(x: &[Isometry3<f64>], unary: &[Unary], w: &Whitening) -> (BandMatrix, Vec<f64>) {
     let n = x.len();
     let mut h = BandMatrix::zeros(6 * n, 17);
     let mut g = vec![0.0; 6 * n];
-    for (k, z, wk) in unary {
-        let r = log(&(z.inverse() * x[*k]));
-        let whiten = Matrix6::from_diagonal(wk);
-        let rw = r.component_mul(wk);
-        let (_, weight) = huber(rw.norm(), w.huber_k);
-        let j = whiten * right_jacobian_inverse(&r);
-        accumulate(&mut h, &mut g, &[(*k, j)], &rw, weight);
+    for (k, z, fitness) in unary {
+        let (r_rot, r_t) = unary_residuals(&x[*k], z);
+        let s = w.rotation * fitness;
+        let (_, weight) = huber(r_rot.norm() * s, w.huber_k);
+        let j = so3_right_jacobian_inverse(&r_rot) * s;
+        accumulate(&mut h, &mut g, &[(*k, 0, j)], &(r_rot * s), weight);
+        let s = w.translation * fitness;
+        let (_, weight) = huber(r_t.norm() * s, w.huber_k);
+        let j = rotation_of(&x[*k]) * s;
+        accumulate(&mut h, &mut g, &[(*k, 3, j)], &(r_t * s), weight);
     }
-    let whiten = Matrix6::from_diagonal(&w.motion);
     for k in 1..n.saturating_sub(1) {
-        let (r, e, db) = motion_residual(x, k);
-        let jr = whiten * right_jacobian_inverse(&r);
-        let ad_db = adjoint(&db.inverse());
+        let (r_rot, r_t, e, db) = motion_residuals(x, k);
+        let s = w.angular_acceleration;
+        let jr = so3_right_jacobian_inverse(&r_rot) * s;
+        let db_t = db.inverse().to_rotation_matrix().into_inner();
+        let e_t = e.inverse().to_rotation_matrix().into_inner();
         let blocks = [
-            (k - 1, jr * ad_db),
-            (k, -(jr * (adjoint(&e.inverse()) + ad_db))),
-            (k + 1, jr),
+            (k - 1, 0, jr * db_t),
+            (k, 0, -(jr * (e_t + db_t))),
+            (k + 1, 0, jr),
         ];
-        accumulate(&mut h, &mut g, &blocks, &r.component_mul(&w.motion), 1.0);
+        accumulate(&mut h, &mut g, &blocks, &(r_rot * s), 1.0);
+        let s = w.acceleration;
+        let blocks = [
+            (k - 1, 3, rotation_of(&x[k - 1]) * s),
+            (k, 3, rotation_of(&x[k]) * (-2.0 * s)),
+            (k + 1, 3, rotation_of(&x[k + 1]) * s),
+        ];
+        accumulate(&mut h, &mut g, &blocks, &(r_t * s), 1.0);
     }
     (h, g)
 }
@@ -258,13 +301,7 @@ fn solve_chain(
     let mut x = initial_values(first, last, measured);
     let unary: Vec<Unary> = measured
         .iter()
-        .map(|m| {
-            (
-                (m.frame - first) as usize,
-                m.camera_from_object,
-                w.unary * m.fitness,
-            )
-        })
+        .map(|m| ((m.frame - first) as usize, m.camera_from_object, m.fitness))
         .collect();
     let mut report = ChainReport {
         first_frame: first,

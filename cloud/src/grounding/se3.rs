@@ -46,6 +46,11 @@ fn so3_left_jacobian_inverse(phi: &Vector3<f64>) -> Matrix3<f64> {
     Matrix3::identity() - k * 0.5 + k * k * c
 }
 
+/// Inverse of the SO(3) right Jacobian: `Log(Exp(φ) · Exp(δ)) ≈ φ + J_r⁻¹(φ) δ`.
+pub fn so3_right_jacobian_inverse(phi: &Vector3<f64>) -> Matrix3<f64> {
+    so3_left_jacobian_inverse(&(-phi))
+}
+
 /// Barfoot's Q(φ, ρ) (eq. 7.86): the off-diagonal block of the SE(3) left Jacobian.
 fn q_block(phi: &Vector3<f64>, rho: &Vector3<f64>) -> Matrix3<f64> {
     let theta = phi.norm();
@@ -146,6 +151,25 @@ mod tests {
         let lhs = t * exp(&d) * t.inverse();
         let rhs = exp(&(adjoint(&t) * d));
         assert!((log(&(lhs.inverse() * rhs))).norm() < 1e-12);
+    }
+
+    #[test]
+    fn so3_right_jacobian_inverse_matches_finite_differences() {
+        let h = 1e-6;
+        for xi in samples() {
+            let phi = xi.fixed_rows::<3>(0).into_owned();
+            let base = UnitQuaternion::from_scaled_axis(phi);
+            let mut numeric = Matrix3::zeros();
+            for k in 0..3 {
+                let mut d = Vector3::zeros();
+                d[k] = h;
+                let plus = (base * UnitQuaternion::from_scaled_axis(d)).scaled_axis();
+                let minus = (base * UnitQuaternion::from_scaled_axis(-d)).scaled_axis();
+                numeric.set_column(k, &((plus - minus) / (2.0 * h)));
+            }
+            let analytic = so3_right_jacobian_inverse(&phi);
+            assert!((numeric - analytic).abs().max() < 1e-6, "{phi}");
+        }
     }
 
     /// Central differences of Log(Exp(ξ) · Exp(δ)) against the analytic J_r⁻¹.
