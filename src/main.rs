@@ -65,6 +65,9 @@ enum Command {
         /// evaluation as JSON.
         #[arg(long)]
         eval: bool,
+        /// Smooth the object tracks (factor graph with a motion prior) after ICP tracking.
+        #[arg(long)]
+        smooth: bool,
     },
     /// What a recording (MCAP) holds: channels, schemas, message counts, metadata.
     Inspect {
@@ -161,8 +164,12 @@ fn run(cli: Cli) -> Result<ExitCode> {
             task,
             json,
             eval,
+            smooth,
         } => {
-            let params = fmimic_cloud::grounding::GroundingParams::default();
+            let mut params = fmimic_cloud::grounding::GroundingParams::default();
+            if smooth {
+                params.smoothing = Some(fmimic_cloud::grounding::SmoothingParams::default());
+            }
             let (grounded, timings) = fmimic_cloud::grounding::ground(
                 &demo,
                 task.as_deref(),

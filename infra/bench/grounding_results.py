@@ -34,6 +34,7 @@ def main() -> int:
     ap.add_argument("--height", type=int, default=240)
     ap.add_argument("--fps", type=float, default=10.0)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--smooth", action="store_true", help="ground with track smoothing")
     ap.add_argument("--out", default=str(pathlib.Path(__file__).resolve().parents[2] / "docs" / "RESULTS.md"))
     args = ap.parse_args()
     tasks = json.loads(run([args.fmimic, "sim", "tasks", "--json"]))
@@ -45,7 +46,8 @@ def main() -> int:
                 run([args.fmimic, "sim", "record", "--task", t["name"], "--variant", variant, "--seed", str(args.seed),
                      "--width", str(args.width), "--height", str(args.height), "--fps", str(args.fps), "--out", str(demo)])
                 try:
-                    e = json.loads(run([args.fmimic, "--data", tmp, "ground", str(demo), "--eval"]))
+                    e = json.loads(run([args.fmimic, "--data", tmp, "ground", str(demo), "--eval"]
+                                       + (["--smooth"] if args.smooth else [])))
                 except RuntimeError as err:
                     rows.append((t["name"], variant, None, str(err).splitlines()[-1][:80]))
                     continue

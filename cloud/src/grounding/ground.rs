@@ -31,7 +31,8 @@ use crate::ingest::{
 pub struct GroundingParams {
     pub video: VideoParsingParams,
     pub tracker: TrackerParams,
-    /// Smoothing of the object tracks; `None` keeps the raw ICP poses.
+    /// Smoothing of the object tracks; `None` (the default) keeps the raw ICP poses. Off by
+    /// default: on the 10 Hz sim demos of docs/RESULTS.md it made several tracks worse.
     pub smoothing: Option<SmoothingParams>,
     /// Objects are tracked on every `tracking_stride`-th frame (and the last); the smoother
     /// fills the frames in between from the motion prior.
@@ -43,7 +44,7 @@ impl Default for GroundingParams {
         Self {
             video: VideoParsingParams::default(),
             tracker: TrackerParams::default(),
-            smoothing: Some(SmoothingParams::default()),
+            smoothing: None,
             tracking_stride: 1,
         }
     }
