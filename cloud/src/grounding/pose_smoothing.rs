@@ -468,7 +468,7 @@ mod tests {
     }
 
     /// Known noise (1 mm, 0.01 rad per axis) on a smooth 3 s motion: smoothing lowers the RMS
-    /// error to below 0.6× the raw one in translation and rotation (measured 0.53× / 0.44×), and a few 5 cm / 30° outliers do not leak
+    /// error to below 0.6× the raw one in translation and rotation (measured 0.54× / 0.46×), and a few 5 cm / 30° outliers do not leak
     /// into their neighbours.
     #[test]
     fn smoothing_lowers_the_error_of_a_noisy_track() {
