@@ -75,6 +75,9 @@ enum Command {
         /// The keyframe the PNG shows: 0 is the first (keyframes every 3 s, at least 5).
         #[arg(long, value_name = "N", default_value_t = 0, requires = "png")]
         keyframe: usize,
+        /// Smooth the object tracks (factor graph with a motion prior) after ICP tracking.
+        #[arg(long)]
+        smooth: bool,
     },
     /// What a recording (MCAP) holds: channels, schemas, message counts, metadata.
     Inspect {
@@ -177,8 +180,12 @@ fn run(cli: Cli) -> Result<ExitCode> {
             eval,
             png,
             keyframe,
+            smooth,
         } => {
-            let params = fmimic_cloud::grounding::GroundingParams::default();
+            let mut params = fmimic_cloud::grounding::GroundingParams::default();
+            if smooth {
+                params.smoothing = Some(fmimic_cloud::grounding::SmoothingParams::default());
+            }
             let reasoner = fmimic::reasoner_cli::reasoner(reasoner_file.as_deref(), &data_dir)?;
             let (grounded, timings) = fmimic_cloud::grounding::ground(
                 &demo,
