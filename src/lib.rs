@@ -3,7 +3,7 @@
 
 pub mod demo;
 pub mod env;
-pub mod inspect;
 pub mod ground_png;
+pub mod inspect;
 pub mod reasoner_cli;
 pub mod sim;

@@ -25,11 +25,11 @@ pub use interaction_estimation::{
 };
 pub use object_model::ObjectModel;
 pub use object_pose_tracking::{ObjectTracker, PoseError, PoseEstimate, TrackerParams, pose_error};
-pub use subtask_recognition::{SubtaskLabel, recognize_subtasks, subtask_request};
-pub use track_drawing::{Background, TrackDrawing, TrackDrawingError, draw_tracks};
 pub use pose_smoothing::{
     PoseMeasurement, SmoothedTrack, SmoothingError, SmoothingParams, smooth_track,
 };
+pub use subtask_recognition::{SubtaskLabel, recognize_subtasks, subtask_request};
+pub use track_drawing::{Background, TrackDrawing, TrackDrawingError, draw_tracks};
 pub use video_parsing::{
     ContactInterval, VideoParser, VideoParsingError, VideoParsingParams, contact_markers,
     parse_video,
