@@ -3,4 +3,5 @@
 
 pub mod demo;
 pub mod env;
+pub mod program_cli;
 pub mod sim;

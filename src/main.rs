@@ -78,6 +78,14 @@ enum Command {
         #[command(subcommand)]
         command: MsgCommand,
     },
+    /// Skill programs: run one on inputs, or check it.
+    Program {
+        #[command(subcommand)]
+        command: fmimic::program_cli::ProgramCommand,
+    },
+    /// The isolated skill-program sandbox (reads a request on stdin; used internally).
+    #[command(name = "program-sandbox", hide = true)]
+    ProgramSandbox,
 }
 
 #[derive(Subcommand, Debug)]
@@ -156,6 +164,8 @@ fn run(cli: Cli) -> Result<ExitCode> {
             })
         }
         Command::Msg { command } => msg(command),
+        Command::Program { command } => fmimic::program_cli::program(command),
+        Command::ProgramSandbox => fmimic::program_cli::sandbox(),
         Command::Ground {
             demo,
             task,

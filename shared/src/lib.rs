@@ -3,6 +3,7 @@
 
 pub mod geometry;
 pub mod model;
+pub mod program;
 pub mod protocol;
 pub mod reasoner;
 pub mod validate;
