@@ -379,3 +379,34 @@ fn errors_round_trip_through_cbor() {
     let back: ProgramError = ciborium::from_reader(bytes.as_slice()).unwrap();
     assert_eq!(back, e);
 }
+
+#[test]
+fn deepest_nesting_the_limits_allow_fits_the_default_stack() {
+    // 31 nested calls, each evaluating the deepest expression the parser accepts in a
+    // function, under the deepest top-level expression it accepts: everything the default
+    // limits let through must run on the default worker stack (an overflow would abort this
+    // test process).
+    let nested = |k: usize, core: &str| format!("{}{core}{}", "(1 + ".repeat(k), ")".repeat(k));
+    let source = |inner: usize, outer: usize| {
+        format!(
+            "fn f(n) {{ if n == 0 {{ 0 }} else {{ {} - {inner} + f(n - 1) - n }} }}\n\
+             let v = {} - {outer};\n[waypoint(0.0, pose(v, 0, 0))]",
+            nested(inner, "n"),
+            nested(outer, "f(30)")
+        )
+    };
+    let deepest = |make: &dyn Fn(usize) -> String| {
+        (1..=64)
+            .rev()
+            .find(|&k| check_program(&make(k)).is_ok())
+            .unwrap()
+    };
+    let inner = deepest(&|k| source(k, 1));
+    let outer = deepest(&|k| source(inner, k));
+    assert!(inner >= 10 && outer >= 20, "inner {inner}, outer {outer}");
+    let got = run(&source(inner, outer)).unwrap();
+    assert_eq!(
+        got[0].master_keypoint_from_slave_keypoint.translation.x,
+        0.0
+    );
+}
