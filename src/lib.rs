@@ -5,5 +5,6 @@ pub mod demo;
 pub mod env;
 pub mod ground_png;
 pub mod inspect;
+pub mod program_cli;
 pub mod reasoner_cli;
 pub mod sim;
