@@ -183,7 +183,7 @@ impl ObjectTracker {
         let source = strided(observed, max_points);
         let r = icp_point_to_plane(&source, &self.target, object_from_camera, &params)?;
         Ok(PoseEstimate {
-            camera_from_object: r.target_from_source.inverse(),
+            camera_from_object: renormalized(&r.target_from_source.inverse()),
             fitness: r.fitness,
             inlier_rmse_m: r.inlier_rmse,
             observed_points: observed.len(),
@@ -340,10 +340,13 @@ impl ObjectTracker {
     /// Where the object should be now: the last pose moved on by the last inter-frame motion.
     fn predicted(&self) -> Option<Isometry3<f64>> {
         let last = self.last?.camera_from_object;
-        Some(match self.previous {
+        // Renormalised: the product compounds rounding in the quaternion's norm
+        // (n_k = n_{k-1}² · n_{k-2}), which grows without bound over a long track.
+        let p = match self.previous {
             Some(previous) => last * (previous.camera_from_object.inverse() * last),
             None => last,
-        })
+        };
+        Some(renormalized(&p))
     }
 
     /// The next frame: ICP from the previous pose; re-initialises when tracking was lost.
@@ -435,6 +438,14 @@ fn cube_rotations() -> Vec<nalgebra::UnitQuaternion<f64>> {
         }
     }
     out
+}
+
+/// The pose with its rotation quaternion normalised again.
+fn renormalized(p: &Isometry3<f64>) -> Isometry3<f64> {
+    Isometry3::from_parts(
+        p.translation,
+        nalgebra::UnitQuaternion::from_quaternion(*p.rotation.quaternion()),
+    )
 }
 
 /// Failures that mean "not found in this frame" become `None`; others stay errors.
