@@ -5,6 +5,7 @@ pub mod demo;
 pub mod env;
 pub mod ground_png;
 pub mod inspect;
+pub mod learn;
 pub mod program_cli;
 pub mod reasoner_cli;
 pub mod sim;

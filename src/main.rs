@@ -79,6 +79,26 @@ enum Command {
         #[arg(long)]
         smooth: bool,
     },
+    /// Learn a task's skills from its demos: grounding, keypoints and waypoints, grasp regions,
+    /// skill programs checked against the demos; prints the skills and their reproduction error.
+    Learn {
+        #[arg(required = true)]
+        demos: Vec<PathBuf>,
+        /// The task instruction T_t (default: the recordings' own).
+        #[arg(long)]
+        task: Option<String>,
+        /// Write the plan and the skills (JSON) to this file.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Print the summary as JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Skills: adapt to a scene.
+    Skill {
+        #[command(subcommand)]
+        command: SkillCommand,
+    },
     /// What a recording (MCAP) holds: channels, schemas, message counts, metadata.
     Inspect {
         file: PathBuf,
@@ -102,6 +122,21 @@ enum Command {
     /// The isolated skill-program sandbox (reads a request on stdin; used internally).
     #[command(name = "program-sandbox", hide = true)]
     ProgramSandbox,
+}
+
+#[derive(Subcommand, Debug)]
+enum SkillCommand {
+    /// The open-loop plan (gripper commands and world-frame gripper poses) of a learned task on
+    /// a scene (a JSON list of `{name, world_from_object}`).
+    Plan {
+        /// A learned task as written by `fmimic learn --out`.
+        #[arg(long)]
+        skills: PathBuf,
+        #[arg(long)]
+        scene: PathBuf,
+        #[arg(long)]
+        json: bool,
+    },
 }
 
 #[derive(Subcommand, Debug)]
@@ -183,6 +218,64 @@ fn run(cli: Cli) -> Result<ExitCode> {
         Command::Msg { command } => msg(command),
         Command::Program { command } => fmimic::program_cli::program(command),
         Command::ProgramSandbox => fmimic::program_cli::sandbox(),
+        Command::Learn {
+            demos,
+            task,
+            out,
+            json,
+        } => {
+            let reasoner = fmimic_cloud::reasoner::OfflineReasoner::default();
+            let (learned, summary) =
+                fmimic::learn::learn_demos(&demos, task.as_deref(), &reasoner)?;
+            if let Some(out) = out {
+                let file = fmimic::learn::LearnedTaskFile {
+                    plan: learned.plan.clone(),
+                    skills: learned
+                        .skills
+                        .iter()
+                        .map(|s| (s.skill_id.clone(), s.content.clone()))
+                        .collect(),
+                };
+                std::fs::write(&out, serde_json::to_string_pretty(&file)?)
+                    .with_context(|| format!("writing {}", out.display()))?;
+            }
+            if json {
+                println!("{}", serde_json::to_string_pretty(&summary)?);
+            } else {
+                fmimic::learn::print_summary(&summary);
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Skill {
+            command:
+                SkillCommand::Plan {
+                    skills,
+                    scene,
+                    json,
+                },
+        } => {
+            let text = std::fs::read_to_string(&skills)
+                .with_context(|| format!("reading {}", skills.display()))?;
+            let task: fmimic::learn::LearnedTaskFile = serde_json::from_str(&text)
+                .with_context(|| format!("{}: not a learned task", skills.display()))?;
+            let text = std::fs::read_to_string(&scene)
+                .with_context(|| format!("reading {}", scene.display()))?;
+            let scene: Vec<fmimic_edge::adapter::SceneObject> = serde_json::from_str(&text)
+                .with_context(|| format!("{}: not a scene", scene.display()))?;
+            let plan = fmimic_edge::adapter::plan_open_loop(
+                &task.skills,
+                &scene,
+                &fmimic_edge::adapter::AdaptParams::default(),
+            )?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&plan)?);
+            } else {
+                for step in &plan.steps {
+                    println!("{step:?}");
+                }
+            }
+            Ok(ExitCode::SUCCESS)
+        }
         Command::Ground {
             demo,
             task,

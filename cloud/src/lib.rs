@@ -2,4 +2,5 @@
 
 pub mod grounding;
 pub mod ingest;
+pub mod learner;
 pub mod reasoner;

@@ -1,0 +1,423 @@
+//! Learning a task from its grounded demos: the first demo's segments define the skills
+//! (matched in order by phase, master and slave in the other demos), every segment is turned
+//! into keypoints and waypoints, constraints are learned, and the skills and the task's plan
+//! (T_t → T_τ) come out ready for the knowledge bank. Several demos of one task merge into one
+//! skill per segment.
+
+use std::collections::BTreeMap;
+use std::time::Instant;
+
+use fmimic_shared::model::{
+    GroundedDemo, KeypointFrame, ObjectMesh, ObjectProperties, Phase, Plan, Segment, SkillContent,
+};
+use fmimic_shared::reasoner::{GraspGroupingRequest, Reasoner, ReasonerError};
+use fmimic_shared::validate::Validate;
+
+use super::LearnError;
+use super::grasp_constraints::grasp_region;
+use super::keypoint_waypoint_extraction::{
+    ExtractionParams, GraspInteraction, SegmentView, grasp_interaction, held_motion,
+    manipulation_keypoints, manipulation_waypoints,
+};
+use super::manipulation_constraints::{
+    ManipulationDemo, ProgramCheckParams, learn_manipulation_constraints,
+};
+use super::object_properties::{gripper_properties, properties};
+use crate::grounding::ObjectModel;
+use crate::reasoner::offline::{mentions, release_gap_frames};
+
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct LearnerParams {
+    pub extraction: ExtractionParams,
+    pub program: ProgramCheckParams,
+}
+
+/// One grounded demo with the object models it was grounded with.
+#[derive(Debug, Clone, Copy)]
+pub struct DemoInput<'a> {
+    pub demo: &'a GroundedDemo,
+    pub models: &'a BTreeMap<String, ObjectModel>,
+    /// The demonstrator entity (`gripper`, `hand`).
+    pub hand: &'a str,
+}
+
+/// A learned skill, before the bank gives it a version.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LearnedSkill {
+    pub skill_id: String,
+    pub content: SkillContent,
+    pub meshes: Vec<ObjectMesh>,
+    pub demos_used: usize,
+    /// Reasoner rounds the manipulation program took (0 for a grasp).
+    pub program_attempts: usize,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct LearnedTask {
+    pub plan: Plan,
+    pub skills: Vec<LearnedSkill>,
+    pub timing_s: f64,
+}
+
+/// A key-safe slug: lowercase words joined by `-`.
+pub fn skill_slug(text: &str) -> String {
+    let mut out = String::new();
+    for c in text.to_lowercase().chars() {
+        if c.is_ascii_alphanumeric() {
+            out.push(c);
+        } else if !out.ends_with('-') && !out.is_empty() {
+            out.push('-');
+        }
+    }
+    out.trim_end_matches('-').chars().take(60).collect()
+}
+
+/// The segments of `demo` matching those of the first demo in order, by phase and roles.
+fn match_segments<'a>(first: &[Segment], demo: &'a GroundedDemo) -> Vec<Option<&'a Segment>> {
+    let mut next = 0;
+    first
+        .iter()
+        .map(|s| {
+            let found = demo.segments[next..]
+                .iter()
+                .position(|o| (o.phase, &o.master, &o.slave) == (s.phase, &s.master, &s.slave))
+                .map(|k| next + k);
+            found.map(|k| {
+                next = k + 1;
+                &demo.segments[k]
+            })
+        })
+        .collect()
+}
+
+struct Objects {
+    properties: Vec<BTreeMap<String, ObjectProperties>>,
+    meshes: BTreeMap<String, ObjectMesh>,
+}
+
+impl Objects {
+    fn of(demos: &[DemoInput<'_>]) -> Self {
+        let mut meshes = BTreeMap::new();
+        let properties = demos
+            .iter()
+            .map(|d| {
+                d.models
+                    .iter()
+                    .map(|(name, model)| {
+                        let (p, mesh) = properties(model);
+                        meshes.insert(mesh.content_hash().to_string(), mesh);
+                        (name.clone(), p)
+                    })
+                    .collect()
+            })
+            .collect();
+        Self { properties, meshes }
+    }
+
+    fn get(&self, demo: usize, name: &str, hand: &str) -> Result<ObjectProperties, LearnError> {
+        if name == hand {
+            return Ok(gripper_properties(hand));
+        }
+        self.properties[demo]
+            .get(name)
+            .cloned()
+            .ok_or_else(|| LearnError::MissingModel {
+                demo,
+                object: name.to_owned(),
+            })
+    }
+
+    fn meshes_of(&self, props: &[&ObjectProperties]) -> Vec<ObjectMesh> {
+        props
+            .iter()
+            .filter_map(|p| p.mesh.as_ref())
+            .filter_map(|h| self.meshes.get(&h.to_string()).cloned())
+            .collect()
+    }
+}
+
+/// Whether the demonstrator let go after the interaction that held until `grasp_end`.
+fn releases(demo: &GroundedDemo, grasp_end: u32) -> bool {
+    let gap = release_gap_frames(demo.fps) as u32;
+    u64::from(grasp_end + gap) < demo.frames.saturating_sub(1)
+}
+
+pub fn learn(
+    demos: &[DemoInput<'_>],
+    reasoner: &dyn Reasoner,
+    params: &LearnerParams,
+) -> Result<LearnedTask, LearnError> {
+    let started = Instant::now();
+    let first = demos.first().ok_or(LearnError::NoDemos)?;
+    let task_text = first.demo.task_text.clone().unwrap_or_default();
+    for (i, d) in demos.iter().enumerate().skip(1) {
+        if d.demo.task_text != first.demo.task_text {
+            return Err(LearnError::OtherTask {
+                demo: i,
+                found: d.demo.task_text.clone(),
+                expected: first.demo.task_text.clone(),
+            });
+        }
+    }
+    let objects = Objects::of(demos);
+    let matched: Vec<Vec<Option<&Segment>>> = demos
+        .iter()
+        .map(|d| match_segments(&first.demo.segments, d.demo))
+        .collect();
+    let task_slug = skill_slug(&task_text);
+    let sources: Vec<_> = demos.iter().map(|d| d.demo.source.clone()).collect();
+    let mut skills: Vec<LearnedSkill> = Vec::new();
+    let ex = &params.extraction;
+
+    for (i, segment) in first.demo.segments.iter().enumerate() {
+        // (demo index, view) of every demo that has this segment.
+        let views: Vec<(usize, SegmentView<'_>)> = demos
+            .iter()
+            .enumerate()
+            .filter_map(|(d, input)| {
+                matched[d][i].map(|s| {
+                    (
+                        d,
+                        SegmentView {
+                            demo_index: d,
+                            demo: input.demo,
+                            segment: s,
+                        },
+                    )
+                })
+            })
+            .collect();
+        let id = |text: &str, k: usize| format!("{task_slug}.{k}-{}", skill_slug(text));
+        match segment.phase {
+            Phase::Grasp => {
+                let grasps: Vec<(usize, GraspInteraction)> = views
+                    .iter()
+                    .map(|(d, v)| grasp_interaction(v, ex).map(|g| (*d, g)))
+                    .collect::<Result<_, _>>()?;
+                let master = objects.get(0, &segment.master, first.hand)?;
+                let frames: Vec<KeypointFrame> = grasps
+                    .iter()
+                    .map(|(d, g)| KeypointFrame {
+                        index: *d as u32 + 1,
+                        object: segment.master.clone(),
+                        object_from_keypoint: g.object_from_gripper,
+                    })
+                    .collect();
+                let request = GraspGroupingRequest {
+                    subtask_text: segment.text.clone(),
+                    object: master.clone(),
+                    grasps: frames.clone(),
+                    image_png: None,
+                };
+                let grouping = reasoner.group_grasps(&request)?;
+                grouping
+                    .check(&request)
+                    .map_err(|e| ReasonerError::InvalidAnswer {
+                        call: "grasp grouping",
+                        reason: e.to_string(),
+                    })?;
+                let regions = grouping
+                    .groups
+                    .iter()
+                    .enumerate()
+                    .map(|(k, g)| grasp_region(g, k as u32, &frames, &master))
+                    .collect::<Result<Vec<_>, _>>()?;
+                let content = SkillContent {
+                    task_text: task_text.clone(),
+                    subtask_text: segment.text.clone(),
+                    phase: Phase::Grasp,
+                    master: master.clone(),
+                    slave: gripper_properties(first.hand),
+                    keypoint_frames: frames,
+                    demo_waypoints: grasps.iter().map(|(_, g)| g.approach.clone()).collect(),
+                    semantic: grouping.semantic,
+                    grasp_regions: regions,
+                    program: None,
+                    high_precision: false,
+                    source_demos: sources.clone(),
+                    release_after: false,
+                    reproduction_error_m: None,
+                    program_error: None,
+                };
+                skills.push(LearnedSkill {
+                    skill_id: id(&segment.text, skills.len()),
+                    meshes: objects.meshes_of(&[&master]),
+                    content,
+                    demos_used: grasps.len(),
+                    program_attempts: 0,
+                });
+                // A held motion when no manipulation of the first demo uses the grasped object
+                // as its tool.
+                let used_as_tool = first.demo.segments.iter().any(|s| {
+                    s.phase == Phase::Manipulation
+                        && s.slave == segment.master
+                        && s.begin_frame >= segment.begin_frame
+                });
+                if used_as_tool {
+                    continue;
+                }
+                let mut held = Vec::new();
+                for ((d, view), (_, grasp)) in views.iter().zip(&grasps) {
+                    if let Some(interaction) = held_motion(view, grasp, ex)? {
+                        held.push(ManipulationDemo {
+                            interaction,
+                            master: objects.get(*d, &segment.master, first.hand)?,
+                            slave: gripper_properties(first.hand),
+                        });
+                    }
+                }
+                if held.is_empty() {
+                    continue;
+                }
+                let text = if mentions(&task_text, &segment.master) {
+                    task_text.clone()
+                } else {
+                    format!("move the {}", segment.master.replace('_', " "))
+                };
+                skills.push(manipulation_skill(
+                    id(&text, skills.len()),
+                    &text,
+                    &task_text,
+                    &held,
+                    reasoner,
+                    params,
+                    &sources,
+                    releases(first.demo, segment.end_frame),
+                    objects.meshes_of(&[&held[0].master]),
+                )?);
+            }
+            Phase::Manipulation => {
+                let (_, view0) = &views[0];
+                let model = |name: &str| {
+                    first
+                        .models
+                        .get(name)
+                        .ok_or_else(|| LearnError::MissingModel {
+                            demo: 0,
+                            object: name.to_owned(),
+                        })
+                };
+                let (master_keypoint, slave_keypoint) = manipulation_keypoints(
+                    view0,
+                    &model(&segment.master)?.points_in_object.points,
+                    &model(&segment.slave)?.points_in_object.points,
+                    ex,
+                )?;
+                let mut demos_m = Vec::new();
+                for (d, view) in &views {
+                    demos_m.push(ManipulationDemo {
+                        interaction: manipulation_waypoints(
+                            view,
+                            &master_keypoint,
+                            &slave_keypoint,
+                            ex,
+                        )?,
+                        master: objects.get(*d, &segment.master, first.hand)?,
+                        slave: objects.get(*d, &segment.slave, first.hand)?,
+                    });
+                }
+                // The grasp holding the tool: does the demonstrator let go at the end?
+                let grasp_end = first
+                    .demo
+                    .segments
+                    .iter()
+                    .filter(|s| s.phase == Phase::Grasp && s.master == segment.slave)
+                    .filter(|s| s.begin_frame <= segment.end_frame)
+                    .map(|s| s.end_frame)
+                    .max()
+                    .unwrap_or(segment.end_frame);
+                let meshes = objects.meshes_of(&[&demos_m[0].master, &demos_m[0].slave]);
+                skills.push(manipulation_skill(
+                    id(&segment.text, skills.len()),
+                    &segment.text,
+                    &task_text,
+                    &demos_m,
+                    reasoner,
+                    params,
+                    &sources,
+                    releases(first.demo, grasp_end),
+                    meshes,
+                )?);
+            }
+        }
+    }
+    let plan = Plan::new(
+        if task_slug.is_empty() {
+            "task".into()
+        } else {
+            task_slug
+        },
+        task_text,
+        first.demo.objects.clone(),
+        skills
+            .iter()
+            .map(|s| s.content.subtask_text.clone())
+            .collect(),
+    );
+    plan.validate().map_err(|source| LearnError::Invalid {
+        what: "plan".into(),
+        source,
+    })?;
+    for s in &skills {
+        s.content.validate().map_err(|source| LearnError::Invalid {
+            what: format!("skill {}", s.skill_id),
+            source,
+        })?;
+    }
+    Ok(LearnedTask {
+        plan,
+        skills,
+        timing_s: started.elapsed().as_secs_f64(),
+    })
+}
+
+#[allow(clippy::too_many_arguments)]
+fn manipulation_skill(
+    skill_id: String,
+    text: &str,
+    task_text: &str,
+    demos: &[ManipulationDemo],
+    reasoner: &dyn Reasoner,
+    params: &LearnerParams,
+    sources: &[fmimic_shared::model::ContentHash],
+    release_after: bool,
+    meshes: Vec<ObjectMesh>,
+) -> Result<LearnedSkill, LearnError> {
+    let learned = learn_manipulation_constraints(text, demos, reasoner, &params.program)?;
+    let first = &demos[0];
+    let keypoint = |object: &ObjectProperties, index: u32, pose| KeypointFrame {
+        index,
+        object: object.name.clone(),
+        object_from_keypoint: pose,
+    };
+    let content = SkillContent {
+        task_text: task_text.to_owned(),
+        subtask_text: text.to_owned(),
+        phase: Phase::Manipulation,
+        master: first.master.clone(),
+        slave: first.slave.clone(),
+        keypoint_frames: vec![
+            keypoint(&first.master, 1, first.interaction.master_keypoint),
+            keypoint(&first.slave, 2, first.interaction.slave_keypoint),
+        ],
+        demo_waypoints: demos
+            .iter()
+            .map(|d| d.interaction.waypoints.clone())
+            .collect(),
+        semantic: learned.semantic,
+        grasp_regions: vec![],
+        program: learned.program,
+        high_precision: learned.high_precision,
+        source_demos: sources.to_vec(),
+        release_after,
+        reproduction_error_m: learned.reproduction_error_m,
+        program_error: learned.program_error,
+    };
+    Ok(LearnedSkill {
+        skill_id,
+        content,
+        meshes,
+        demos_used: demos.len(),
+        program_attempts: learned.attempts,
+    })
+}

@@ -1,0 +1,19 @@
+//! The skill learner (paper "Skill Learner with Hierarchical Representations"): grounded demos
+//! → keypoint frames and waypoints → grasping constraints (grouped keypoint frames → bounded
+//! regions) and manipulation constraints (a skill program checked against the demos) → skills
+//! and a plan for the knowledge bank. One file per step.
+
+mod error;
+pub mod grasp_constraints;
+pub mod keypoint_waypoint_extraction;
+mod learn;
+pub mod manipulation_constraints;
+pub mod object_properties;
+
+pub use error::LearnError;
+pub use grasp_constraints::grasp_region;
+pub use keypoint_waypoint_extraction::{
+    ExtractionParams, GraspInteraction, ManipulationInteraction, SegmentView,
+};
+pub use learn::{DemoInput, LearnedSkill, LearnedTask, LearnerParams, learn, skill_slug};
+pub use manipulation_constraints::{LearnedConstraints, ManipulationDemo, ProgramCheckParams};

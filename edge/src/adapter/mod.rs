@@ -1,0 +1,13 @@
+//! Skill adaptation to the scene in front of a robot (paper "Skill Adapter …" and the last
+//! paragraph of "Learning with hierarchical constraint representations"): grasp candidates
+//! from the learned grasp regions, trajectory candidates from the skill program evaluated on
+//! the perceived objects' properties and keypoint frames, turned into gripper poses in the
+//! world frame through the perceived object poses.
+
+mod error;
+mod open_loop_plan;
+
+pub use error::AdaptError;
+pub use open_loop_plan::{
+    AdaptParams, OpenLoopPlan, RobotStep, SceneObject, plan_open_loop, skill_trajectory,
+};

@@ -1,0 +1,340 @@
+//! An open-loop plan for a task: its skills in plan order, each adapted to the perceived
+//! scene, as robot steps (gripper commands and gripper poses in the world frame).
+//!
+//! - **Grasp** (master = object): the grasp at the region's centre — `world_from_object ·
+//!   grasp` —, reached along the demo's approach (its waypoints in the grasp frame), then the
+//!   fingers close. The grasp is remembered as object_from_gripper of the held object.
+//! - **Held motion** (slave = the gripper): the program's waypoints χ in the grasp frame frozen
+//!   at the grasp: `world_from_gripper = world_from_object · grasp · χ`.
+//! - **Manipulation** (slave = the held tool, master = its target): `world_from_gripper =
+//!   world_from_master · ℱ_m · χ · ℱ_s⁻¹ · object_from_gripper` — reached by lifting, moving
+//!   above the first waypoint and descending to it.
+//!
+//! After a skill whose demonstrator let go, the fingers open and the gripper backs off upward.
+
+use nalgebra::{Isometry3, Translation3, Vector3};
+use serde::{Deserialize, Serialize};
+
+use fmimic_shared::model::{ObjectProperties, Phase, SkillContent, Waypoint, pose};
+use fmimic_shared::program::{ProgramInputs, ProgramLimits, run_program};
+
+use super::AdaptError;
+
+/// A perceived object: its pose in the world frame and, when perception measured them, its
+/// properties (else the skill's own are used).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SceneObject {
+    pub name: String,
+    #[serde(with = "pose")]
+    pub world_from_object: Isometry3<f64>,
+    #[serde(default)]
+    pub properties: Option<ObjectProperties>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RobotStep {
+    SetGripper {
+        width_m: f64,
+        max_force_n: f64,
+    },
+    MoveTo {
+        #[serde(with = "pose")]
+        world_from_gripper: Isometry3<f64>,
+        label: String,
+    },
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct OpenLoopPlan {
+    pub steps: Vec<RobotStep>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AdaptParams {
+    /// Finger opening before a grasp and after a release (m).
+    pub open_width_m: f64,
+    pub grasp_force_n: f64,
+    /// Lift after a grasp before moving elsewhere, and back-off after a release (m).
+    pub lift_m: f64,
+    /// Clearance of the transit above the first waypoint of a manipulation (m).
+    pub transit_clearance_m: f64,
+    /// Consecutive poses closer than this (m, rad) are merged into one step.
+    pub min_step_m: f64,
+    pub min_step_rad: f64,
+    /// Where in each grasp region the grasp is taken (normalised, 0.5 = centre).
+    pub grasp_u: [f64; 6],
+}
+
+impl Default for AdaptParams {
+    fn default() -> Self {
+        Self {
+            open_width_m: 0.08,
+            grasp_force_n: 20.0,
+            lift_m: 0.12,
+            transit_clearance_m: 0.05,
+            min_step_m: 0.004,
+            min_step_rad: 0.05,
+            grasp_u: [0.5; 6],
+        }
+    }
+}
+
+struct Held {
+    object: String,
+    object_from_gripper: Isometry3<f64>,
+}
+
+fn find<'a>(
+    scene: &'a [SceneObject],
+    skill_id: &str,
+    name: &str,
+) -> Result<&'a SceneObject, AdaptError> {
+    let o = scene
+        .iter()
+        .find(|o| o.name == name)
+        .ok_or_else(|| AdaptError::MissingObject {
+            skill_id: skill_id.to_owned(),
+            object: name.to_owned(),
+        })?;
+    if !fmimic_shared::model::pose::pose_is_finite(&o.world_from_object) {
+        return Err(AdaptError::BadPose {
+            name: o.name.clone(),
+        });
+    }
+    Ok(o)
+}
+
+/// The program's waypoints for a manipulation skill on the scene's objects, with the grasp
+/// that holds the slave (for a held motion, the slave keypoint is the gripper and the master
+/// keypoint is the grasp).
+pub fn skill_trajectory(
+    skill_id: &str,
+    skill: &SkillContent,
+    master: &ObjectProperties,
+    slave: &ObjectProperties,
+    master_keypoint: Isometry3<f64>,
+    slave_keypoint: Isometry3<f64>,
+) -> Result<Vec<Waypoint>, AdaptError> {
+    let program = skill
+        .program
+        .as_ref()
+        .ok_or_else(|| AdaptError::NoProgram {
+            skill_id: skill_id.to_owned(),
+            reason: skill
+                .program_error
+                .clone()
+                .unwrap_or_else(|| "none learned".into()),
+        })?;
+    let inputs = ProgramInputs {
+        master: master.clone(),
+        slave: slave.clone(),
+        master_keypoint,
+        slave_keypoint,
+        params: Default::default(),
+    };
+    run_program(program, &inputs, &ProgramLimits::default()).map_err(|source| AdaptError::Program {
+        skill_id: skill_id.to_owned(),
+        source,
+    })
+}
+
+struct Steps<'p> {
+    steps: Vec<RobotStep>,
+    last: Option<Isometry3<f64>>,
+    params: &'p AdaptParams,
+}
+
+impl Steps<'_> {
+    fn gripper(&mut self, width_m: f64, max_force_n: f64) {
+        self.steps.push(RobotStep::SetGripper {
+            width_m,
+            max_force_n,
+        });
+    }
+
+    /// A pose, merged away when it is within the step thresholds of the last one (unless `keep`).
+    fn move_to(&mut self, p: Isometry3<f64>, label: &str, keep: bool) {
+        if !keep
+            && let Some(l) = self.last
+            && (p.translation.vector - l.translation.vector).norm() < self.params.min_step_m
+            && p.rotation.angle_to(&l.rotation) < self.params.min_step_rad
+        {
+            return;
+        }
+        self.last = Some(p);
+        self.steps.push(RobotStep::MoveTo {
+            world_from_gripper: p,
+            label: label.to_owned(),
+        });
+    }
+
+    fn path(&mut self, poses: &[Isometry3<f64>], label: &str) {
+        for (i, p) in poses.iter().enumerate() {
+            self.move_to(*p, label, i + 1 == poses.len());
+        }
+    }
+
+    fn raised(p: &Isometry3<f64>, dz: f64) -> Isometry3<f64> {
+        Translation3::from(Vector3::new(0.0, 0.0, dz)) * p
+    }
+}
+
+/// The open-loop plan of `skills` (in plan order, `(skill_id, content)`) on `scene`.
+pub fn plan_open_loop(
+    skills: &[(String, SkillContent)],
+    scene: &[SceneObject],
+    params: &AdaptParams,
+) -> Result<OpenLoopPlan, AdaptError> {
+    let mut out = Steps {
+        steps: Vec::new(),
+        last: None,
+        params,
+    };
+    let mut held: Option<Held> = None;
+    for (skill_id, skill) in skills {
+        match skill.phase {
+            Phase::Grasp => {
+                let object = find(scene, skill_id, &skill.master.name)?;
+                let region =
+                    skill
+                        .grasp_regions
+                        .first()
+                        .ok_or_else(|| AdaptError::NoGraspRegion {
+                            skill_id: skill_id.clone(),
+                        })?;
+                let grasp = region.grasp_at(params.grasp_u);
+                let world_from_grasp = object.world_from_object * grasp;
+                let approach: Vec<Isometry3<f64>> = skill
+                    .demo_waypoints
+                    .first()
+                    .map(|w| {
+                        w.iter()
+                            .map(|w| world_from_grasp * w.master_keypoint_from_slave_keypoint)
+                            .collect()
+                    })
+                    .unwrap_or_default();
+                let start = approach.first().copied().unwrap_or(world_from_grasp);
+                out.gripper(params.open_width_m, params.grasp_force_n);
+                if let Some(l) = out.last {
+                    // Up from wherever the gripper is, across above the approach start.
+                    let z = l.translation.z.max(start.translation.z) + params.transit_clearance_m;
+                    out.move_to(Steps::raised(&l, z - l.translation.z), "transit", true);
+                    out.move_to(
+                        Steps::raised(&start, z - start.translation.z),
+                        "transit",
+                        true,
+                    );
+                }
+                out.move_to(start, "approach", true);
+                out.path(&approach, "approach");
+                out.move_to(world_from_grasp, "grasp", true);
+                out.gripper(0.0, params.grasp_force_n);
+                held = Some(Held {
+                    object: object.name.clone(),
+                    object_from_gripper: grasp,
+                });
+            }
+            Phase::Manipulation if skill.slave.category == "gripper" => {
+                let h = held
+                    .as_ref()
+                    .filter(|h| h.object == skill.master.name)
+                    .ok_or_else(|| AdaptError::NotHeld {
+                        skill_id: skill_id.clone(),
+                        slave: skill.master.name.clone(),
+                    })?;
+                let object = find(scene, skill_id, &skill.master.name)?;
+                let master = object
+                    .properties
+                    .clone()
+                    .unwrap_or_else(|| skill.master.clone());
+                let chi = skill_trajectory(
+                    skill_id,
+                    skill,
+                    &master,
+                    &skill.slave,
+                    h.object_from_gripper,
+                    Isometry3::identity(),
+                )?;
+                let world_from_grasp = object.world_from_object * h.object_from_gripper;
+                let poses: Vec<Isometry3<f64>> = chi
+                    .iter()
+                    .map(|w| world_from_grasp * w.master_keypoint_from_slave_keypoint)
+                    .collect();
+                out.path(&poses, "held motion");
+                if skill.release_after {
+                    release(&mut out, params);
+                    held = None;
+                }
+            }
+            Phase::Manipulation => {
+                let h = held
+                    .as_ref()
+                    .filter(|h| h.object == skill.slave.name)
+                    .ok_or_else(|| AdaptError::NotHeld {
+                        skill_id: skill_id.clone(),
+                        slave: skill.slave.name.clone(),
+                    })?;
+                let target = find(scene, skill_id, &skill.master.name)?;
+                let tool = find(scene, skill_id, &skill.slave.name)?;
+                let keypoint = |i: u32| {
+                    skill
+                        .keypoint_frames
+                        .iter()
+                        .find(|k| k.index == i)
+                        .map(|k| k.object_from_keypoint)
+                        .ok_or_else(|| AdaptError::MissingKeypoint {
+                            skill_id: skill_id.clone(),
+                            index: i,
+                        })
+                };
+                let (mkp, skp) = (keypoint(1)?, keypoint(2)?);
+                let master = target
+                    .properties
+                    .clone()
+                    .unwrap_or_else(|| skill.master.clone());
+                let slave = tool
+                    .properties
+                    .clone()
+                    .unwrap_or_else(|| skill.slave.clone());
+                let chi = skill_trajectory(skill_id, skill, &master, &slave, mkp, skp)?;
+                let world_from_mkp = target.world_from_object * mkp;
+                let slave_kp_from_gripper = skp.inverse() * h.object_from_gripper;
+                let poses: Vec<Isometry3<f64>> = chi
+                    .iter()
+                    .map(|w| {
+                        world_from_mkp
+                            * w.master_keypoint_from_slave_keypoint
+                            * slave_kp_from_gripper
+                    })
+                    .collect();
+                if let (Some(l), Some(first)) = (out.last, poses.first()) {
+                    let lifted = Steps::raised(&l, params.lift_m);
+                    let z = lifted
+                        .translation
+                        .z
+                        .max(first.translation.z + params.transit_clearance_m);
+                    out.move_to(Steps::raised(&l, z - l.translation.z), "lift", true);
+                    out.move_to(
+                        Steps::raised(first, z - first.translation.z),
+                        "transit",
+                        true,
+                    );
+                }
+                out.path(&poses, "manipulation");
+                if skill.release_after {
+                    release(&mut out, params);
+                    held = None;
+                }
+            }
+        }
+    }
+    Ok(OpenLoopPlan { steps: out.steps })
+}
+
+fn release(out: &mut Steps<'_>, params: &AdaptParams) {
+    out.gripper(params.open_width_m, params.grasp_force_n);
+    if let Some(l) = out.last {
+        out.move_to(Steps::raised(&l, params.lift_m * 0.5), "retreat", true);
+    }
+}

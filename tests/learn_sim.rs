@@ -1,0 +1,96 @@
+//! `learn` on sim demos: the skills of a pick-and-place task with their grasp region and an
+//! accepted skill program that reproduces the demo; the learned task replayed open-loop through
+//! the robot bridge on seeds never demonstrated succeeds; bad programs are rejected.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use fmimic_cloud::reasoner::OfflineReasoner;
+use fmimic_shared::model::Phase;
+
+fn record(task: &str, seed: u64) -> std::path::PathBuf {
+    let path = std::env::temp_dir().join(format!(
+        "fmimic-learn-{}-{task}-{seed}.mcap",
+        std::process::id()
+    ));
+    let request = fmimic::sim::RecordRequest {
+        task,
+        variant: "seen",
+        seed,
+        width: 320,
+        height: 240,
+        fps: 10.0,
+        extra: &[],
+    };
+    assert!(
+        fmimic::sim::record(&request, &path).unwrap(),
+        "{task}: demonstrator failed"
+    );
+    path
+}
+
+#[test]
+fn a_pick_and_place_demo_becomes_a_grasp_and_a_placing_program() {
+    let demos = [
+        record("put_fruit_on_plate", 3),
+        record("put_fruit_on_plate", 4),
+    ];
+    let (learned, summary) =
+        fmimic::learn::learn_demos(&demos, None, &OfflineReasoner::default()).unwrap();
+    eprintln!("{summary:#?}");
+    assert_eq!(
+        learned.plan.subtasks.len(),
+        2,
+        "{:?}",
+        learned.plan.subtasks
+    );
+    let grasp = &learned.skills[0].content;
+    assert_eq!(grasp.phase, Phase::Grasp);
+    assert_eq!(grasp.master.name, "fruit");
+    assert_eq!(grasp.keypoint_frames.len(), 2, "one grasp frame per demo");
+    assert!(!grasp.grasp_regions.is_empty());
+    let place = &learned.skills[1].content;
+    assert_eq!(
+        (place.master.name.as_str(), place.slave.name.as_str()),
+        ("plate", "fruit")
+    );
+    assert!(place.program.is_some(), "{:?}", place.program_error);
+    // The bound: the program reproduces each demo's waypoints within 5 mm on its objects.
+    assert!(place.reproduction_error_m.unwrap() <= 0.005);
+    assert!(
+        place.release_after,
+        "the demonstrator lets the fruit go on the plate"
+    );
+    for d in &demos {
+        std::fs::remove_file(d).ok();
+    }
+}
+
+#[test]
+fn a_learned_task_replays_through_the_bridge_on_new_seeds() {
+    let python = std::env::var("FMIMIC_PYTHON").unwrap_or_else(|_| "python3".into());
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let out = std::process::Command::new(python)
+        .arg(root.join("tests/skill_replay.py"))
+        .args(["--fmimic", env!("CARGO_BIN_EXE_fmimic")])
+        .args([
+            "--tasks",
+            "pick_up_cup",
+            "--demos",
+            "1",
+            "--episodes",
+            "3",
+            "--json",
+        ])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let results: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let r = &results[0];
+    eprintln!("{}", serde_json::to_string_pretty(r).unwrap());
+    // Seeds 1000–1002 were never demonstrated; open loop on true poses, most must succeed.
+    assert!(r["success"].as_f64().unwrap() >= 2.0 / 3.0, "{r}");
+}
