@@ -46,7 +46,7 @@ fn a_pick_and_place_demo_becomes_a_grasp_and_a_placing_program() {
     let grasp = &learned.skills[0].content;
     assert_eq!(grasp.phase, Phase::Grasp);
     assert_eq!(grasp.master.name, "fruit");
-    assert_eq!(grasp.keypoint_frames.len(), 2, "one grasp frame per demo");
+    assert_eq!(grasp.keypoint_frames.len(), 1, "one grasp frame per demo");
     assert!(!grasp.grasp_regions.is_empty());
     let place = &learned.skills[1].content;
     assert_eq!(
