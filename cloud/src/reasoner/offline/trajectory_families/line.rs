@@ -2,10 +2,11 @@
 //! line from p0 to p1 in the master keypoint frame with a constant orientation. p0 and p1 are
 //! per-coordinate parameter models (an insertion's depth can follow the hole's height).
 
-use nalgebra::{Point3, UnitQuaternion};
+use nalgebra::Point3;
 
 use super::{
-    DemoPath, FamilyFit, ParamModel, mean_rotation, num, path_distance, rotation_expr, sample_count,
+    DemoPath, FamilyFit, ParamModel, constant_rotation, num, path_distance, rotation_expr,
+    sample_count,
 };
 
 /// The first and last point of a demo's path.
@@ -15,21 +16,7 @@ type Ends = (Point3<f64>, Point3<f64>);
 const MAX_ROTATION_SPREAD_RAD: f64 = 0.26;
 
 pub(super) fn fit(demos: &[DemoPath<'_>]) -> Option<FamilyFit> {
-    let rotations: Vec<UnitQuaternion<f64>> = demos
-        .iter()
-        .flat_map(|d| {
-            d.waypoints
-                .iter()
-                .map(|w| w.master_keypoint_from_slave_keypoint.rotation)
-        })
-        .collect();
-    let r = mean_rotation(&rotations);
-    if rotations
-        .iter()
-        .any(|q| q.angle_to(&r) > MAX_ROTATION_SPREAD_RAD)
-    {
-        return None;
-    }
+    let r = constant_rotation(demos, MAX_ROTATION_SPREAD_RAD)?;
     let objects: Vec<_> = demos.iter().map(|d| (d.master, d.slave)).collect();
     let ends: Vec<Ends> = demos
         .iter()

@@ -160,6 +160,24 @@ pub fn mean_rotation(rotations: &[UnitQuaternion<f64>]) -> UnitQuaternion<f64> {
     UnitQuaternion::from_quaternion(nalgebra::Quaternion::from(sum))
 }
 
+/// The mean orientation of every demo's waypoints, if none turns further than `max_spread_rad`
+/// from it (the families that keep the slave's orientation fixed).
+pub fn constant_rotation(
+    demos: &[DemoPath<'_>],
+    max_spread_rad: f64,
+) -> Option<UnitQuaternion<f64>> {
+    let rotations: Vec<UnitQuaternion<f64>> = demos
+        .iter()
+        .flat_map(|d| {
+            d.waypoints
+                .iter()
+                .map(|w| w.master_keypoint_from_slave_keypoint.rotation)
+        })
+        .collect();
+    let r = mean_rotation(&rotations);
+    (!rotations.iter().any(|q| q.angle_to(&r) > max_spread_rad)).then_some(r)
+}
+
 /// Number of generated waypoints for a path of `length_m`: one every 5 mm, 10 to 200.
 pub fn sample_count(length_m: f64) -> usize {
     ((length_m / 0.005).ceil() as usize).clamp(10, 200)

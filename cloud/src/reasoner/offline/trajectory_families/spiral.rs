@@ -5,10 +5,11 @@
 //! example "radius = k · the pie's size" is what the model picks when demos on pies of
 //! different sizes show it.
 
-use nalgebra::{Matrix3, Point3, UnitQuaternion, Vector3};
+use nalgebra::{Matrix3, Point3, Vector3};
 
 use super::{
-    DemoPath, FamilyFit, ParamModel, mean_rotation, num, path_distance, rotation_expr, sample_count,
+    DemoPath, FamilyFit, ParamModel, constant_rotation, num, path_distance, rotation_expr,
+    sample_count,
 };
 
 const MAX_ROTATION_SPREAD_RAD: f64 = 0.26;
@@ -141,21 +142,7 @@ fn fit_demo(d: &DemoPath<'_>) -> Option<SpiralFit> {
 }
 
 pub(super) fn fit(demos: &[DemoPath<'_>]) -> Option<FamilyFit> {
-    let rotations: Vec<UnitQuaternion<f64>> = demos
-        .iter()
-        .flat_map(|d| {
-            d.waypoints
-                .iter()
-                .map(|w| w.master_keypoint_from_slave_keypoint.rotation)
-        })
-        .collect();
-    let r = mean_rotation(&rotations);
-    if rotations
-        .iter()
-        .any(|q| q.angle_to(&r) > MAX_ROTATION_SPREAD_RAD)
-    {
-        return None;
-    }
+    let r = constant_rotation(demos, MAX_ROTATION_SPREAD_RAD)?;
     let fits: Vec<SpiralFit> = demos.iter().map(fit_demo).collect::<Option<_>>()?;
     let objects: Vec<_> = demos.iter().map(|d| (d.master, d.slave)).collect();
     let first = &fits[0];
