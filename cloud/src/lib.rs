@@ -1,5 +1,6 @@
 //! fmimic-cloud: demo ingest, grounding, skill learning and the knowledge bank.
 
+pub mod bank;
 pub mod grounding;
 pub mod ingest;
 pub mod reasoner;

@@ -5,4 +5,5 @@ pub mod geometry;
 pub mod model;
 pub mod protocol;
 pub mod reasoner;
+pub mod text;
 pub mod validate;
