@@ -73,6 +73,8 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// The knowledge bank (<data>/bank.sqlite): list, show, export, import, retrieve, check.
+    Bank(fmimic::bank_cli::BankArgs),
     /// Wire messages: list types, write samples, decode captured bytes to JSON.
     Msg {
         #[command(subcommand)]
@@ -156,6 +158,7 @@ fn run(cli: Cli) -> Result<ExitCode> {
             })
         }
         Command::Msg { command } => msg(command),
+        Command::Bank(args) => fmimic::bank_cli::run(&data_dir, args).map(|()| ExitCode::SUCCESS),
         Command::Ground {
             demo,
             task,

@@ -195,6 +195,7 @@ mod tests {
         let model = MiniLm::load(&model_dir()).unwrap();
         let texts: Vec<&str> = reference.cases.iter().map(|c| c.text.as_str()).collect();
         let batch = model.embed(&texts).unwrap();
+        let (mut worst_cos, mut worst_abs) = (1.0f64, 0.0f32);
         for (case, got) in reference.cases.iter().zip(&batch) {
             assert_eq!(
                 model.token_ids(&case.text).unwrap(),
@@ -209,11 +210,14 @@ mod tests {
                 .zip(&case.embedding)
                 .map(|(a, b)| (a - b).abs())
                 .fold(0.0f32, f32::max);
+            worst_cos = worst_cos.min(cos);
+            worst_abs = worst_abs.max(max_abs);
             assert!(cos >= 0.9999, "{:?}: cosine {cos}", case.text);
             assert!(max_abs <= 2e-4, "{:?}: max |Δ| {max_abs}", case.text);
             let norm: f32 = got.iter().map(|v| v * v).sum::<f32>().sqrt();
             assert!((norm - 1.0).abs() < 1e-5, "norm {norm}");
         }
+        eprintln!("MiniLM vs numpy: min cosine {worst_cos:.7}, max |Δ| {worst_abs:.2e}");
         // Padding in a batch does not change a text's embedding.
         let alone = model.embed(&texts[..1]).unwrap();
         assert!(cosine(&alone[0], &batch[0]) > 0.999_999);
