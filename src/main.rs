@@ -139,6 +139,12 @@ fn run(cli: Cli) -> Result<ExitCode> {
             println!("python:           {}", env::python().display());
             println!("sim package:      {}", env::sim_dir().display());
             println!(
+                "text model:       {}",
+                env::minilm_dir().map_or("not found (bank retrieval uses BM25)".into(), |d| d
+                    .display()
+                    .to_string())
+            );
+            println!(
                 "schema version:   {}",
                 fmimic_shared::validate::SCHEMA_VERSION
             );

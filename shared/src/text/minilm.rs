@@ -186,8 +186,8 @@ mod tests {
     }
 
     /// Agreement with the numpy float64 reference of `infra/bench/minilm_reference.py`,
-    /// computed from the same safetensors: identical token ids, cosine ≥ 0.9999 and every
-    /// component within 2e-4 (float32 against float64 arithmetic).
+    /// computed from the same safetensors: identical token ids, cosine ≥ 0.99999 and every
+    /// component within 1e-5 (float32 against float64 arithmetic; measured: 2.3e-7).
     #[test]
     fn matches_the_numpy_reference() {
         let reference: Reference =
@@ -212,8 +212,8 @@ mod tests {
                 .fold(0.0f32, f32::max);
             worst_cos = worst_cos.min(cos);
             worst_abs = worst_abs.max(max_abs);
-            assert!(cos >= 0.9999, "{:?}: cosine {cos}", case.text);
-            assert!(max_abs <= 2e-4, "{:?}: max |Δ| {max_abs}", case.text);
+            assert!(cos >= 0.99999, "{:?}: cosine {cos}", case.text);
+            assert!(max_abs <= 1e-5, "{:?}: max |Δ| {max_abs}", case.text);
             let norm: f32 = got.iter().map(|v| v * v).sum::<f32>().sqrt();
             assert!((norm - 1.0).abs() < 1e-5, "norm {norm}");
         }
