@@ -109,6 +109,8 @@ enum Command {
         #[arg(long, value_name = "FILE")]
         channels: Option<PathBuf>,
     },
+    /// The knowledge bank (<data>/bank.sqlite): list, show, export, import, retrieve, check.
+    Bank(fmimic::bank_cli::BankArgs),
     /// Wire messages: list types, write samples, decode captured bytes to JSON.
     Msg {
         #[command(subcommand)]
@@ -197,6 +199,12 @@ fn run(cli: Cli) -> Result<ExitCode> {
             println!("python:           {}", env::python().display());
             println!("sim package:      {}", env::sim_dir().display());
             println!(
+                "text model:       {}",
+                env::minilm_dir().map_or("not found (bank retrieval uses BM25)".into(), |d| d
+                    .display()
+                    .to_string())
+            );
+            println!(
                 "schema version:   {}",
                 fmimic_shared::validate::SCHEMA_VERSION
             );
@@ -276,6 +284,7 @@ fn run(cli: Cli) -> Result<ExitCode> {
             }
             Ok(ExitCode::SUCCESS)
         }
+        Command::Bank(args) => fmimic::bank_cli::run(&data_dir, args).map(|()| ExitCode::SUCCESS),
         Command::Ground {
             demo,
             task,

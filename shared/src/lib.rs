@@ -7,4 +7,5 @@ pub mod program;
 pub mod protocol;
 pub mod reasoner;
 pub mod render;
+pub mod text;
 pub mod validate;
