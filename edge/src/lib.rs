@@ -3,3 +3,4 @@
 //! adaptation of a task's skills to a perceived scene as an open-loop plan (`adapter`).
 
 pub mod adapter;
+pub mod robot;

@@ -1,0 +1,75 @@
+//! The robot an edge agent drives: one trait over the robot bridge's commands
+//! (`<p>/robot/<robot>/command`, messages in `fmimic_shared::protocol::messages::robot`), so
+//! the executor does not care whether the bridge is reached over Zenoh or lives in-process.
+
+use nalgebra::{Isometry3, Vector3};
+use thiserror::Error;
+
+pub use fmimic_shared::protocol::messages::robot::{
+    ErrorCode, GripperState, Observation, ObservedObject, RemoteError, Variant,
+};
+
+/// What a motion command reports back.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Motion {
+    /// Whether the commanded pose (or contact) was reached within the bridge's tolerances.
+    pub reached: bool,
+    pub in_contact: bool,
+    pub observation: Observation,
+}
+
+#[derive(Debug, Error)]
+pub enum RobotError {
+    /// The bridge refused the command (bad request, out of workspace, not reset, …).
+    #[error("robot {robot} refused {command}: {code:?}: {message}")]
+    Refused {
+        robot: String,
+        command: &'static str,
+        code: ErrorCode,
+        message: String,
+    },
+    /// No reply within the timeout, or the transport failed.
+    #[error("robot {robot} unreachable during {command}: {reason}")]
+    Unreachable {
+        robot: String,
+        command: &'static str,
+        reason: String,
+    },
+    /// A reply that does not decode, fails validation, or answers another request.
+    #[error("robot {robot} sent a bad reply to {command}: {reason}")]
+    BadReply {
+        robot: String,
+        command: &'static str,
+        reason: String,
+    },
+}
+
+/// One robot, driven one command at a time.
+pub trait Robot: Send {
+    /// The robot's name (a key segment).
+    fn name(&self) -> &str;
+    /// Resets the simulated scene (a sim bridge only; a real robot refuses).
+    fn reset(&mut self, task: &str, variant: Variant, seed: u64)
+    -> Result<Observation, RobotError>;
+    /// Perceived object poses (with the bridge's perception noise) and the gripper state.
+    fn observe(&mut self) -> Result<Observation, RobotError>;
+    /// Moves the gripper to a pose within speed limits.
+    fn move_to(
+        &mut self,
+        world_from_gripper: &Isometry3<f64>,
+        max_linear_speed_m_s: f64,
+        max_angular_speed_rad_s: f64,
+    ) -> Result<Motion, RobotError>;
+    /// Moves along a direction until the wrist force exceeds a threshold or the distance is
+    /// covered.
+    fn move_until_contact(
+        &mut self,
+        direction_in_world: &Vector3<f64>,
+        max_distance_m: f64,
+        speed_m_s: f64,
+        force_threshold_n: f64,
+    ) -> Result<Motion, RobotError>;
+    fn set_gripper(&mut self, width_m: f64, max_force_n: f64) -> Result<Motion, RobotError>;
+    /// The task's success predicate (a sim bridge only: ground truth for evaluation).
+    fn query_success(&mut self) -> Result<bool, RobotError>;
+}
