@@ -12,6 +12,14 @@ and the bridge keeps serving. Queries are handled one at a time on the bridge's 
 so the simulation never runs inside a Zenoh callback.
 
     python -m fmimic_sim.bridge --robot r1 [--listen tcp/127.0.0.1:7447] [--connect ...]
+
+With ``--stdio`` the same handlers serve one client over the process's own pipes instead of
+Zenoh: frames of a u32 little-endian length then that many bytes of CBOR, a `RobotRequest`
+on stdin answered by a `RobotReply` on stdout, in order; logs go to stderr; end of stdin ends
+the bridge. A frame longer than the protocol's largest message is answered with an error and
+the connection closed (the stream cannot be resynchronised).
+
+    python -m fmimic_sim.bridge --robot r1 --stdio
 """
 
 from __future__ import annotations
@@ -348,6 +356,47 @@ def serve(config: BridgeConfig, conf: zenoh.Config, ready=None, stop=None) -> No
                     log.exception("publishing state")
 
 
+def _read_exact(stream, n: int) -> bytes | None:
+    """`n` bytes from `stream`, or None at end of stream (a partial frame is an end too)."""
+    buf = bytearray()
+    while len(buf) < n:
+        chunk = stream.read(n - len(buf))
+        if not chunk:
+            return None
+        buf += chunk
+    return bytes(buf)
+
+
+def serve_stdio(config: BridgeConfig, stdin=None, stdout=None) -> int:
+    """Serves length-prefixed request frames from `stdin` until it ends; returns frames served."""
+    stdin = stdin if stdin is not None else sys.stdin.buffer
+    stdout = stdout if stdout is not None else sys.stdout.buffer
+    sim = RobotSim(config)
+    served = 0
+    log.info("robot %s serving on stdio", config.robot)
+    while True:
+        header = _read_exact(stdin, 4)
+        if header is None:
+            break
+        n = int.from_bytes(header, "little")
+        if n > p.MAX_MESSAGE_BYTES:
+            log.error("frame of %d bytes exceeds %d: closing", n, p.MAX_MESSAGE_BYTES)
+            out = reply_bytes(0, {"error": {"code": "bad_request",
+                                            "message": f"frame of {n} bytes exceeds {p.MAX_MESSAGE_BYTES}"}})
+            stdout.write(len(out).to_bytes(4, "little") + out)
+            stdout.flush()
+            break
+        payload = _read_exact(stdin, n)
+        if payload is None:
+            log.error("stdin ended inside a frame of %d bytes", n)
+            break
+        out = handle_bytes(sim, payload)
+        stdout.write(len(out).to_bytes(4, "little") + out)
+        stdout.flush()
+        served += 1
+    return served
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="fmimic sim serve", description=__doc__.split("\n")[0])
     ap.add_argument("--robot", required=True, help="robot name (a key segment)")
@@ -358,6 +407,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--multicast-scouting", action="store_true")
     ap.add_argument("--noise-mm", type=float, default=5.0, help="σ of perceived object positions")
     ap.add_argument("--noise-deg", type=float, default=2.0, help="σ of perceived object rotations")
+    ap.add_argument("--stdio", action="store_true",
+                    help="serve length-prefixed CBOR frames on stdin/stdout instead of Zenoh")
     args = ap.parse_args(argv)
     try:
         p.check_name("--robot", args.robot)
@@ -366,8 +417,12 @@ def main(argv: list[str] | None = None) -> int:
         ap.error(str(e))
     if not (0 <= args.noise_mm <= 100 and 0 <= args.noise_deg <= 90):
         ap.error("--noise-mm must be in [0, 100] and --noise-deg in [0, 90]")
-    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s",
+                        stream=sys.stderr)
     config = BridgeConfig(args.robot, args.prefix, args.noise_mm / 1000.0, math.radians(args.noise_deg))
+    if args.stdio:
+        serve_stdio(config)
+        return 0
     conf = zenoh_config(args.listen, args.connect, args.mode, args.multicast_scouting)
     try:
         serve(config, conf, ready=lambda: print(f"ready {args.robot}", flush=True))

@@ -187,3 +187,57 @@ def test_several_bridges_serve_side_by_side():
         for proc in procs:
             proc.terminate()
             proc.wait(timeout=TIMEOUT_S)
+
+
+def _stdio_call(proc, payload: bytes) -> tuple[str, dict]:
+    proc.stdin.write(len(payload).to_bytes(4, "little") + payload)
+    proc.stdin.flush()
+    header = proc.stdout.read(4)
+    assert len(header) == 4, "bridge closed its stdout"
+    return _reply(proc.stdout.read(int.from_bytes(header, "little")))
+
+
+def test_stdio_mode_serves_length_prefixed_frames_and_ends_with_stdin():
+    """`--stdio`: the same handlers over the process's pipes; bad frames get error replies."""
+    env = dict(os.environ, PYTHONPATH=os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "fmimic_sim.bridge", "--robot", "r_stdio", "--stdio", "--noise-mm", "0",
+         "--noise-deg", "0"],
+        stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env,
+    )
+    try:
+        name, fields = _stdio_call(proc, _request(1, "observe"))
+        assert name == "error" and fields["code"] == "not_reset", fields
+        name, fields = _stdio_call(proc, _request(2, {"reset": {"task": "pick_up_cup", "variant": "seen", "seed": 3}}))
+        assert name == "observation", fields
+        cup = next(o for o in fields["objects"] if o["name"] == "cup")
+        t, _ = p.unpack_pose(cup["world_from_object"])
+        assert abs(t[2]) < 0.01, t  # the cup's origin is its bottom, on the table top (z = 0)
+        name, fields = _stdio_call(proc, b"\xff\x00garbage")
+        assert name == "error" and fields["code"] == "bad_request", fields
+        name, fields = _stdio_call(proc, _request(3, "query_success"))
+        assert name == "success" and fields["success"] is False
+        proc.stdin.close()
+        assert proc.wait(timeout=TIMEOUT_S) == 0
+        assert b"serving on stdio" in proc.stderr.read()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(timeout=TIMEOUT_S)
+
+
+def test_stdio_mode_refuses_an_oversized_frame():
+    env = dict(os.environ, PYTHONPATH=os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    proc = subprocess.Popen([sys.executable, "-m", "fmimic_sim.bridge", "--robot", "r_big", "--stdio"],
+                            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, env=env)
+    try:
+        proc.stdin.write((p.MAX_MESSAGE_BYTES + 1).to_bytes(4, "little"))
+        proc.stdin.flush()
+        header = proc.stdout.read(4)
+        name, fields = _reply(proc.stdout.read(int.from_bytes(header, "little")))
+        assert name == "error" and "exceeds" in fields["message"], fields
+        assert proc.wait(timeout=TIMEOUT_S) == 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(timeout=TIMEOUT_S)

@@ -2,12 +2,15 @@
 //! (`<p>/robot/<robot>/command`, messages in `fmimic_shared::protocol::messages::robot`), so
 //! the executor does not care whether the bridge is reached over Zenoh or lives in-process.
 
+mod stdio_robot;
+
 use nalgebra::{Isometry3, Vector3};
 use thiserror::Error;
 
 pub use fmimic_shared::protocol::messages::robot::{
     ErrorCode, GripperState, Observation, ObservedObject, RemoteError, Variant,
 };
+pub use stdio_robot::StdioRobot;
 
 /// What a motion command reports back.
 #[derive(Debug, Clone, PartialEq)]

@@ -1,0 +1,259 @@
+//! Feasibility of trajectory candidates (paper "Skill Adapter", last paragraph: end-effector
+//! trajectory candidates are evaluated with a motion planner and the one with the highest
+//! feasibility fraction is executed). The path from the gripper's present pose through every
+//! commanded pose is sampled densely; a sample is feasible when the TCP is inside the
+//! workspace, its step is within the speed/time limits, and the gripper's boxes hit none of
+//! the scene's boxes — except the objects the skill is meant to touch (the grasped or held
+//! object, the manipulation's target).
+
+use std::collections::BTreeSet;
+
+use nalgebra::Isometry3;
+
+use super::collision_shapes::{GripperGeometry, SceneShape, gripper_collisions};
+use crate::adapter::RobotStep;
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FeasibilityParams {
+    /// The reachable box of the TCP in the world frame (m): the sim bridge's workspace.
+    pub workspace_min_m: [f64; 3],
+    pub workspace_max_m: [f64; 3],
+    /// Speeds the steps are sent with, and the longest a single motion may take.
+    pub linear_speed_m_s: f64,
+    pub angular_speed_rad_s: f64,
+    pub max_motion_s: f64,
+    /// Path sampling density.
+    pub path_step_m: f64,
+    pub path_step_rad: f64,
+    /// The table top, a collision slab below it (None: no table).
+    pub table_z_m: Option<f64>,
+    pub gripper: GripperGeometry,
+    /// Finger opening before the first gripper command of a candidate (m).
+    pub initial_width_m: f64,
+}
+
+impl Default for FeasibilityParams {
+    fn default() -> Self {
+        Self {
+            workspace_min_m: [-0.45, -0.6, 0.0],
+            workspace_max_m: [0.45, 0.6, 0.6],
+            linear_speed_m_s: 0.25,
+            angular_speed_rad_s: 1.5,
+            max_motion_s: 30.0,
+            path_step_m: 0.01,
+            path_step_rad: 0.1,
+            table_z_m: Some(0.0),
+            gripper: GripperGeometry::default(),
+            initial_width_m: 0.08,
+        }
+    }
+}
+
+/// How feasible one candidate is.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Feasibility {
+    /// Feasible samples / samples.
+    pub fraction: f64,
+    pub samples: usize,
+    pub collisions: usize,
+    pub out_of_workspace: usize,
+    /// Steps whose motion would exceed `max_motion_s`, or with non-finite poses.
+    pub over_limit: usize,
+    /// What the first infeasible sample ran into.
+    pub first_problem: Option<String>,
+}
+
+impl Feasibility {
+    /// Whether the robot would refuse or be unable to run it (not merely collide).
+    pub fn hard_violation(&self) -> bool {
+        self.out_of_workspace > 0 || self.over_limit > 0
+    }
+}
+
+/// Feasibility of `steps` started from `start` (the gripper's present pose), with `excluded`
+/// object names not counted as collisions.
+pub fn feasibility(
+    start: &Isometry3<f64>,
+    steps: &[RobotStep],
+    shapes: &[SceneShape],
+    excluded: &BTreeSet<String>,
+    params: &FeasibilityParams,
+) -> Feasibility {
+    let obstacles: Vec<&SceneShape> = shapes
+        .iter()
+        .filter(|s| !excluded.contains(&s.name))
+        .collect();
+    let mut f = Feasibility {
+        fraction: 1.0,
+        samples: 0,
+        collisions: 0,
+        out_of_workspace: 0,
+        over_limit: 0,
+        first_problem: None,
+    };
+    let mut bad = 0usize;
+    let note = |f: &mut Feasibility, what: String| {
+        if f.first_problem.is_none() {
+            f.first_problem = Some(what);
+        }
+    };
+    let mut width = params.initial_width_m;
+    let mut from = *start;
+    for step in steps {
+        let (to, label) = match step {
+            RobotStep::SetGripper { width_m, .. } => {
+                width = *width_m;
+                continue;
+            }
+            RobotStep::MoveTo {
+                world_from_gripper,
+                label,
+            } => (*world_from_gripper, label.as_str()),
+        };
+        if !fmimic_shared::model::pose::pose_is_finite(&to) {
+            f.over_limit += 1;
+            f.samples += 1;
+            bad += 1;
+            note(&mut f, format!("{label}: pose is not finite"));
+            continue;
+        }
+        let distance = (to.translation.vector - from.translation.vector).norm();
+        let angle = to.rotation.angle_to(&from.rotation);
+        let duration = (distance / params.linear_speed_m_s).max(angle / params.angular_speed_rad_s);
+        if duration > params.max_motion_s {
+            f.over_limit += 1;
+            note(
+                &mut f,
+                format!("{label}: a {distance:.2} m motion takes {duration:.1} s"),
+            );
+        }
+        let n = ((distance / params.path_step_m).max(angle / params.path_step_rad)).ceil() as usize;
+        let n = n.clamp(1, 10_000);
+        for k in 1..=n {
+            let s = k as f64 / n as f64;
+            let p = from.lerp_slerp(&to, s);
+            f.samples += 1;
+            let t = p.translation.vector;
+            let inside = (0..3)
+                .all(|i| t[i] >= params.workspace_min_m[i] && t[i] <= params.workspace_max_m[i]);
+            let mut ok = true;
+            if !inside {
+                f.out_of_workspace += 1;
+                ok = false;
+                note(
+                    &mut f,
+                    format!(
+                        "{label}: TCP at [{:.3}, {:.3}, {:.3}] is outside the workspace",
+                        t.x, t.y, t.z
+                    ),
+                );
+            }
+            let hits = gripper_collisions(&params.gripper, &p, width, obstacles.iter().copied());
+            if !hits.is_empty() {
+                f.collisions += 1;
+                ok = false;
+                note(
+                    &mut f,
+                    format!("{label}: the gripper hits {}", hits.join(", ")),
+                );
+            }
+            if !ok {
+                bad += 1;
+            }
+        }
+        from = to;
+    }
+    if f.samples > 0 {
+        f.fraction = 1.0 - bad as f64 / f.samples as f64;
+    }
+    f
+}
+
+/// Candidate indices, most feasible first: those without hard violations before those with,
+/// then by feasibility fraction, then in candidate order (the first is the region's centre).
+pub fn rank(feasibilities: &[Feasibility]) -> Vec<usize> {
+    let mut order: Vec<usize> = (0..feasibilities.len()).collect();
+    order.sort_by(|&a, &b| {
+        let (fa, fb) = (&feasibilities[a], &feasibilities[b]);
+        fa.hard_violation()
+            .cmp(&fb.hard_violation())
+            .then(fb.fraction.total_cmp(&fa.fraction))
+            .then(a.cmp(&b))
+    });
+    order
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used, clippy::expect_used)]
+    use super::*;
+    use nalgebra::{Translation3, UnitQuaternion};
+
+    fn down(x: f64, y: f64, z: f64) -> Isometry3<f64> {
+        Isometry3::from_parts(
+            Translation3::new(x, y, z),
+            UnitQuaternion::from_euler_angles(std::f64::consts::PI, 0.0, 0.0),
+        )
+    }
+
+    fn move_to(p: Isometry3<f64>) -> RobotStep {
+        RobotStep::MoveTo {
+            world_from_gripper: p,
+            label: "test".into(),
+        }
+    }
+
+    #[test]
+    fn a_candidate_through_an_obstacle_ranks_below_a_free_one() {
+        // A 10 cm box between the start and the goal at table height; one candidate goes
+        // straight through it, the other over it.
+        let obstacle = SceneShape {
+            name: "box".into(),
+            world_from_box: Isometry3::translation(0.2, 0.0, 0.05),
+            half_extents_m: [0.05, 0.05, 0.05],
+        };
+        let start = down(0.0, 0.0, 0.08);
+        let through = vec![move_to(down(0.4, 0.0, 0.08))];
+        let over = vec![
+            move_to(down(0.0, 0.0, 0.25)),
+            move_to(down(0.4, 0.0, 0.25)),
+            move_to(down(0.4, 0.0, 0.08)),
+        ];
+        let params = FeasibilityParams::default();
+        let none = BTreeSet::new();
+        let f_through = feasibility(&start, &through, &[obstacle.clone()], &none, &params);
+        let f_over = feasibility(&start, &over, &[obstacle.clone()], &none, &params);
+        assert!(
+            f_through.collisions > 0 && f_through.fraction < 1.0,
+            "{f_through:?}"
+        );
+        assert_eq!(f_over.fraction, 1.0, "{f_over:?}");
+        assert_eq!(rank(&[f_through.clone(), f_over.clone()]), [1, 0]);
+        // The obstacle is the object the skill means to touch: then both are free.
+        let excluded = BTreeSet::from(["box".to_owned()]);
+        let f = feasibility(&start, &through, &[obstacle], &excluded, &params);
+        assert_eq!(f.fraction, 1.0);
+    }
+
+    #[test]
+    fn leaving_the_workspace_is_a_hard_violation() {
+        let params = FeasibilityParams::default();
+        let start = down(0.0, 0.0, 0.3);
+        let f = feasibility(
+            &start,
+            &[move_to(down(0.0, 0.0, 0.8))],
+            &[],
+            &BTreeSet::new(),
+            &params,
+        );
+        assert!(f.out_of_workspace > 0 && f.hard_violation(), "{f:?}");
+        let free = feasibility(
+            &start,
+            &[move_to(down(0.1, 0.0, 0.3))],
+            &[],
+            &BTreeSet::new(),
+            &params,
+        );
+        assert_eq!(rank(&[f, free]), [1, 0]);
+    }
+}

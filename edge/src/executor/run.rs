@@ -1,0 +1,708 @@
+//! `run_task`: one instruction on one robot, start to end (DESIGN.md "Run"). Retrieval is done
+//! for every subtask before anything moves (the paper retrieves, then executes the subtasks in
+//! order); each subtask is then adapted to a fresh observation, checked, executed and
+//! monitored. Errors about the inputs (an empty instruction, a non-finite perceived pose, the
+//! skill source) are errors; everything the robot or the method fails at is a report with a
+//! failure outcome.
+
+use std::cell::RefCell;
+use std::collections::{BTreeMap, BTreeSet};
+use std::time::Instant;
+
+use nalgebra::Isometry3;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde::Serialize;
+
+use fmimic_shared::model::{
+    ObjectProperties, Phase, RunOutcome, RunReport, SkillContent, SubtaskReport, pose,
+};
+use fmimic_shared::reasoner::Reasoner;
+use fmimic_shared::text::TextEmbedder;
+use fmimic_shared::validate::SCHEMA_VERSION;
+
+use super::collision_shapes::scene_shapes;
+use super::execute::{
+    MonitorParams, execute_steps, follow_check, grasp_encloses, holding, observed_pose,
+};
+use super::failure_correction::{Failure, Recovery, back_off, correct};
+use super::feasibility::{FeasibilityParams, feasibility, rank};
+use super::grasp_candidates::grasp_candidates;
+use super::high_level_plan::high_level_plan;
+use super::retrieval::{RetrievalParams, Retrieved, retrieve_skill};
+use super::run_log::{RunLog, Topic};
+use super::trajectory_candidates::{shifted, trajectory_candidates, with_fixed_grasp};
+use super::{ExecutorError, SkillSource};
+use crate::adapter::{AdaptParams, RobotStep, SceneObject};
+use crate::robot::{Observation, Robot, RobotError};
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ExecutorParams {
+    pub retrieval: RetrievalParams,
+    /// Grasp candidates sampled per grasp subtask.
+    pub grasp_candidates: usize,
+    /// Seeds the grasp sampling.
+    pub seed: u64,
+    /// Corrections per subtask (paper: 2).
+    pub max_corrections: u32,
+    pub adapt: AdaptParams,
+    pub feasibility: FeasibilityParams,
+    pub monitor: MonitorParams,
+}
+
+impl Default for ExecutorParams {
+    fn default() -> Self {
+        Self {
+            retrieval: RetrievalParams::default(),
+            grasp_candidates: 8,
+            seed: 0,
+            max_corrections: 2,
+            adapt: AdaptParams::default(),
+            feasibility: FeasibilityParams::default(),
+            monitor: MonitorParams::default(),
+        }
+    }
+}
+
+/// What a run needs besides the robot.
+#[derive(Clone, Copy)]
+pub struct RunInputs<'a> {
+    pub instruction: &'a str,
+    pub source: &'a dyn SkillSource,
+    pub reasoner: &'a dyn Reasoner,
+    /// The text encoder of retrieval step I (BM25 when None).
+    pub embedder: Option<&'a dyn TextEmbedder>,
+    /// Object properties from perception, by object name, where known.
+    pub perceived_properties: &'a BTreeMap<String, ObjectProperties>,
+    /// The report's run id (a key segment).
+    pub run_id: &'a str,
+}
+
+impl std::fmt::Debug for RunInputs<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("RunInputs")
+            .field("instruction", &self.instruction)
+            .field("reasoner", &self.reasoner.name())
+            .field("run_id", &self.run_id)
+            .finish_non_exhaustive()
+    }
+}
+
+#[derive(Debug, Clone)]
+pub struct RunResult {
+    pub report: RunReport,
+    /// The MCAP log; its content hash is `report.log`.
+    pub log_mcap: Vec<u8>,
+}
+
+/// The perceived scene of an observation, with the properties known for each object.
+pub fn scene_from_observation(
+    observation: &Observation,
+    properties: &BTreeMap<String, ObjectProperties>,
+) -> Result<Vec<SceneObject>, ExecutorError> {
+    if observation.objects.is_empty() {
+        return Err(ExecutorError::EmptyScene);
+    }
+    observation
+        .objects
+        .iter()
+        .map(|o| {
+            if !pose::pose_is_finite(&o.world_from_object) {
+                return Err(ExecutorError::BadPerceivedPose {
+                    name: o.name.clone(),
+                    pose: format!("{:?}", o.world_from_object),
+                });
+            }
+            Ok(SceneObject {
+                name: o.name.clone(),
+                world_from_object: o.world_from_object,
+                properties: properties.get(&o.name).cloned(),
+            })
+        })
+        .collect()
+}
+
+/// A grasp that was made: the held object and where the gripper holds it.
+#[derive(Debug, Clone)]
+struct Held {
+    object: String,
+    object_from_gripper: Isometry3<f64>,
+    /// The object's pose the grasp was planned on: held motions are relative to it.
+    world_from_object_at_grasp: Isometry3<f64>,
+    /// Whether the grasp encloses the object (else it is a closed-finger push).
+    encloses: bool,
+}
+
+#[derive(Debug, Serialize)]
+struct CandidateRecord<'a> {
+    subtask: &'a str,
+    skill_id: &'a str,
+    index: usize,
+    #[serde(skip_serializing_if = "Option::is_none", with = "opt_pose")]
+    object_from_gripper: Option<Isometry3<f64>>,
+    feasibility_fraction: f64,
+    collisions: usize,
+    hard_violation: bool,
+    first_problem: Option<&'a str>,
+    rank: usize,
+    chosen: bool,
+}
+
+mod opt_pose {
+    use nalgebra::Isometry3;
+    use serde::Serializer;
+
+    pub fn serialize<S: Serializer>(p: &Option<Isometry3<f64>>, s: S) -> Result<S::Ok, S::Error> {
+        match p {
+            Some(p) => fmimic_shared::model::pose::serialize(p, s),
+            None => s.serialize_none(),
+        }
+    }
+}
+
+/// Adds the time until it is dropped to its step's total.
+struct Timer<'t>(&'t RefCell<BTreeMap<String, f64>>, &'static str, Instant);
+
+impl Drop for Timer<'_> {
+    fn drop(&mut self) {
+        *self.0.borrow_mut().entry(self.1.into()).or_default() += self.2.elapsed().as_secs_f64();
+    }
+}
+
+fn timed<'t>(t: &'t RefCell<BTreeMap<String, f64>>, step: &'static str) -> Timer<'t> {
+    Timer(t, step, Instant::now())
+}
+
+/// Whether an error is about the run's inputs (returned as an error) rather than a failure of
+/// the run (reported).
+fn is_input_error(e: &ExecutorError) -> bool {
+    matches!(
+        e,
+        ExecutorError::EmptyInstruction
+            | ExecutorError::BadPerceivedPose { .. }
+            | ExecutorError::Source { .. }
+            | ExecutorError::BadParameter { .. }
+            | ExecutorError::Log { .. }
+    )
+}
+
+struct Run<'a> {
+    robot: &'a mut dyn Robot,
+    inputs: RunInputs<'a>,
+    params: &'a ExecutorParams,
+    log: RunLog,
+    timings: &'a RefCell<BTreeMap<String, f64>>,
+    reports: Vec<SubtaskReport>,
+}
+
+/// Runs `inputs.instruction` on `robot`.
+pub fn run_task(
+    robot: &mut dyn Robot,
+    inputs: RunInputs<'_>,
+    params: &ExecutorParams,
+) -> Result<RunResult, ExecutorError> {
+    if params.grasp_candidates == 0 {
+        return Err(ExecutorError::BadParameter {
+            name: "grasp_candidates",
+            value: "0".into(),
+            reason: "at least one grasp candidate is needed",
+        });
+    }
+    let started = Instant::now();
+    let started_unix_ms = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_millis() as u64);
+    let metadata = BTreeMap::from([
+        ("instruction".to_owned(), inputs.instruction.to_owned()),
+        ("robot".to_owned(), robot.name().to_owned()),
+        ("reasoner".to_owned(), inputs.reasoner.name()),
+        ("seed".to_owned(), params.seed.to_string()),
+    ]);
+    let robot_name = robot.name().to_owned();
+    let timings = RefCell::new(BTreeMap::new());
+    let mut run = Run {
+        robot,
+        inputs,
+        params,
+        log: RunLog::new(metadata),
+        timings: &timings,
+        reports: Vec::new(),
+    };
+    let outcome = match run.run() {
+        Ok(()) => RunOutcome::Success,
+        Err(e) if is_input_error(&e) => return Err(e),
+        Err(e) => {
+            run.log.put(
+                Topic::Events,
+                &serde_json::json!({ "failure": e.to_string() }),
+            );
+            RunOutcome::Failure {
+                reason: e.to_string(),
+            }
+        }
+    };
+    let (log_mcap, hash) = run.log.finish()?;
+    let report = RunReport {
+        schema_version: SCHEMA_VERSION,
+        run_id: inputs.run_id.to_owned(),
+        robot: robot_name,
+        task_text: inputs.instruction.to_owned(),
+        started_unix_ms,
+        duration_s: started.elapsed().as_secs_f64(),
+        outcome,
+        subtasks: run.reports,
+        step_timings_s: timings.take(),
+        log: Some(hash),
+    };
+    Ok(RunResult { report, log_mcap })
+}
+
+impl Run<'_> {
+    fn robot_err(subtask: &str) -> impl Fn(RobotError) -> ExecutorError + '_ {
+        move |source| ExecutorError::Robot {
+            subtask: subtask.to_owned(),
+            source,
+        }
+    }
+
+    fn observe(&mut self, subtask: &str) -> Result<Observation, ExecutorError> {
+        let o = self.robot.observe().map_err(Self::robot_err(subtask))?;
+        self.log.put(
+            Topic::Observations,
+            &serde_json::json!({ "subtask": subtask, "observe": &o }),
+        );
+        Ok(o)
+    }
+
+    fn run(&mut self) -> Result<(), ExecutorError> {
+        let skills = self.inputs.source.skills()?;
+        let plans = self.inputs.source.plans()?;
+        let first = self.observe("plan")?;
+        let scene = scene_from_observation(&first, self.inputs.perceived_properties)?;
+        let plan = {
+            let _t = timed(self.timings, "plan");
+            high_level_plan(
+                self.inputs.instruction,
+                &scene,
+                &plans,
+                self.inputs.embedder,
+                self.inputs.reasoner,
+            )?
+        };
+        self.log.put(
+            Topic::Events,
+            &serde_json::json!({ "plan": &plan.subtasks, "example_plan": &plan.example_plan_id }),
+        );
+        let mut retrieved: Vec<Retrieved> = Vec::with_capacity(plan.subtasks.len());
+        {
+            let _t = timed(self.timings, "retrieve");
+            for subtask in &plan.subtasks {
+                let r = retrieve_skill(
+                    subtask,
+                    &scene,
+                    &skills,
+                    self.inputs.embedder,
+                    self.inputs.reasoner,
+                    &self.params.retrieval,
+                )?;
+                retrieved.push(r);
+            }
+        }
+        for (subtask, r) in plan.subtasks.iter().zip(&retrieved) {
+            self.log.put(
+                Topic::Events,
+                &serde_json::json!({
+                    "retrieved": { "subtask": subtask, "skill_id": &r.skill.skill_id,
+                        "version": r.skill.version, "text_score": r.text_score,
+                        "shape_similarity": r.shape_similarity, "kept": r.kept }
+                }),
+            );
+        }
+        // Object properties: perceived where known, else those of the retrieved skills' objects.
+        let mut properties = self.inputs.perceived_properties.clone();
+        for r in &retrieved {
+            for o in [&r.skill.content.master, &r.skill.content.slave] {
+                properties
+                    .entry(o.name.clone())
+                    .or_insert_with(|| o.clone());
+            }
+        }
+        let result = self.execute_all(&plan.subtasks, &retrieved, &properties);
+        // Subtasks never reached are reported as not run.
+        for (k, r) in retrieved.iter().enumerate().skip(self.reports.len()) {
+            self.reports.push(SubtaskReport {
+                subtask_text: plan.subtasks[k].clone(),
+                skill_id: r.skill.skill_id.clone(),
+                skill_version: r.skill.version,
+                outcome: RunOutcome::Failure {
+                    reason: "not run: an earlier subtask failed".into(),
+                },
+                corrections: 0,
+            });
+        }
+        result
+    }
+
+    fn execute_all(
+        &mut self,
+        subtasks: &[String],
+        retrieved: &[Retrieved],
+        properties: &BTreeMap<String, ObjectProperties>,
+    ) -> Result<(), ExecutorError> {
+        let n = subtasks.len();
+        let skill_of = |k: usize| {
+            (
+                retrieved[k].skill.skill_id.clone(),
+                retrieved[k].skill.content.clone(),
+            )
+        };
+        let mut done: Vec<(String, SkillContent)> = Vec::new();
+        let mut held: Option<Held> = None;
+        let mut corrections = vec![0u32; n];
+        let mut tried: Vec<Vec<usize>> = vec![Vec::new(); n];
+        let mut offset: Option<[f64; 3]> = None;
+        let mut i = 0;
+        while i < n {
+            let subtask = subtasks[i].as_str();
+            let current = skill_of(i);
+            let content = &current.1;
+            let failed = |s: &mut Self, reason: String, corrections: u32| {
+                s.reports.truncate(i);
+                s.reports.push(SubtaskReport {
+                    subtask_text: subtask.to_owned(),
+                    skill_id: current.0.clone(),
+                    skill_version: retrieved[i].skill.version,
+                    outcome: RunOutcome::Failure { reason },
+                    corrections,
+                });
+            };
+            let observation = self.observe(subtask)?;
+            let mut scene = scene_from_observation(&observation, properties)?;
+            if let Some(h) = &held
+                && let Some(o) = scene.iter_mut().find(|o| o.name == h.object)
+            {
+                o.world_from_object = h.world_from_object_at_grasp;
+            }
+            // Adapt: grasp candidates and trajectory candidates.
+            let (candidates, following) = {
+                let _t = timed(self.timings, "adapt");
+                let mut following = Vec::new();
+                if content.phase == Phase::Grasp {
+                    for k in i + 1..n {
+                        let s = skill_of(k);
+                        if s.1.phase == Phase::Grasp {
+                            break;
+                        }
+                        let release = s.1.release_after;
+                        following.push(s);
+                        if release {
+                            break;
+                        }
+                    }
+                }
+                let mut rng = ChaCha8Rng::seed_from_u64(
+                    self.params.seed ^ (i as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15),
+                );
+                let grasps = if content.phase == Phase::Grasp {
+                    grasp_candidates(content, self.params.grasp_candidates, &mut rng)
+                } else {
+                    Vec::new()
+                };
+                let r = trajectory_candidates(
+                    subtask,
+                    &done,
+                    &current,
+                    &following,
+                    &scene,
+                    &grasps,
+                    &self.params.adapt,
+                );
+                match r {
+                    Ok(c) => (c, following),
+                    Err(e) => {
+                        failed(self, e.to_string(), corrections[i]);
+                        return Err(e);
+                    }
+                }
+            };
+            // Feasibility: rank, take the best not tried yet.
+            let (pick, steps) = {
+                let _t = timed(self.timings, "feasibility");
+                let shapes = scene_shapes(&scene, self.params.feasibility.table_z_m);
+                let mut excluded = BTreeSet::new();
+                for s in std::iter::once(&current).chain(&following) {
+                    excluded.insert(s.1.master.name.clone());
+                    excluded.insert(s.1.slave.name.clone());
+                }
+                if let Some(h) = &held {
+                    excluded.insert(h.object.clone());
+                }
+                let mut fp = self.params.feasibility;
+                fp.initial_width_m = observation.gripper.width_m;
+                let feas: Vec<_> = candidates
+                    .iter()
+                    .map(|c| {
+                        let all: Vec<RobotStep> =
+                            c.steps.iter().chain(&c.lookahead).cloned().collect();
+                        feasibility(
+                            &observation.gripper.world_from_gripper,
+                            &all,
+                            &shapes,
+                            &excluded,
+                            &fp,
+                        )
+                    })
+                    .collect();
+                let order = rank(&feas);
+                let pick = order
+                    .iter()
+                    .copied()
+                    .find(|k| !tried[i].contains(k))
+                    .unwrap_or(order[0]);
+                for (r, &k) in order.iter().enumerate() {
+                    self.log.put(
+                        Topic::Candidates,
+                        &CandidateRecord {
+                            subtask,
+                            skill_id: &current.0,
+                            index: k,
+                            object_from_gripper: candidates[k]
+                                .grasp
+                                .as_ref()
+                                .map(|g| g.object_from_gripper),
+                            feasibility_fraction: feas[k].fraction,
+                            collisions: feas[k].collisions,
+                            hard_violation: feas[k].hard_violation(),
+                            first_problem: feas[k].first_problem.as_deref(),
+                            rank: r,
+                            chosen: k == pick,
+                        },
+                    );
+                }
+                if feas[pick].hard_violation() {
+                    let e = ExecutorError::NoFeasibleCandidate {
+                        subtask: subtask.to_owned(),
+                        candidates: candidates.len(),
+                        best: feas[pick].first_problem.clone().unwrap_or_default(),
+                    };
+                    failed(self, e.to_string(), corrections[i]);
+                    return Err(e);
+                }
+                tried[i].push(pick);
+                let steps = match offset.take() {
+                    Some(o) => shifted(&candidates[pick].steps, o),
+                    None => candidates[pick].steps.clone(),
+                };
+                (pick, steps)
+            };
+            // Execute and monitor.
+            let failure = {
+                let _t = timed(self.timings, "execute");
+                let speeds = (
+                    self.params.feasibility.linear_speed_m_s,
+                    self.params.feasibility.angular_speed_rad_s,
+                );
+                let exec = |s: &mut Self, steps: &[RobotStep]| {
+                    execute_steps(
+                        &mut *s.robot,
+                        subtask,
+                        steps,
+                        speeds.0,
+                        speeds.1,
+                        &mut s.log,
+                    )
+                    .map_err(Self::robot_err(subtask))
+                };
+                match content.phase {
+                    Phase::Grasp => {
+                        let grasp = candidates[pick].grasp.clone().ok_or_else(|| {
+                            ExecutorError::NotIncremental {
+                                subtask: subtask.to_owned(),
+                            }
+                        })?;
+                        let after = match exec(self, &steps) {
+                            Ok(o) => o,
+                            Err(e) => {
+                                failed(self, e.to_string(), corrections[i]);
+                                return Err(e);
+                            }
+                        };
+                        let object = &content.master.name;
+                        let props = properties.get(object).unwrap_or(&content.master);
+                        let encloses = grasp_encloses(
+                            props,
+                            &grasp.object_from_gripper,
+                            self.params.monitor.enclose_margin_m,
+                        );
+                        let at_grasp = scene
+                            .iter()
+                            .find(|o| &o.name == object)
+                            .map(|o| o.world_from_object)
+                            .unwrap_or_else(Isometry3::identity);
+                        if encloses && !holding(&after, &self.params.monitor) {
+                            Some(Failure {
+                                subtask: subtask.to_owned(),
+                                phase: Phase::Grasp,
+                                what: format!(
+                                    "the fingers closed to {:.1} mm on nothing",
+                                    after.gripper.width_m * 1e3
+                                ),
+                                expected_world_from_object: at_grasp,
+                                observed_world_from_object: observed_pose(&after, object)?,
+                                world_from_gripper: after.gripper.world_from_gripper,
+                                holding: false,
+                                object_follows: false,
+                            })
+                        } else {
+                            held = Some(Held {
+                                object: object.clone(),
+                                object_from_gripper: grasp.object_from_gripper,
+                                world_from_object_at_grasp: at_grasp,
+                                encloses,
+                            });
+                            done.truncate(i);
+                            done.push((
+                                current.0.clone(),
+                                with_fixed_grasp(content, grasp.object_from_gripper),
+                            ));
+                            None
+                        }
+                    }
+                    Phase::Manipulation => {
+                        // Monitor before the release: split at the first opening of the fingers.
+                        let open = self.params.adapt.open_width_m * 0.5;
+                        let cut = steps
+                            .iter()
+                            .position(|s| matches!(s, RobotStep::SetGripper { width_m, .. } if *width_m >= open))
+                            .unwrap_or(steps.len());
+                        let before = match exec(self, &steps[..cut]) {
+                            Ok(o) => o,
+                            Err(e) => {
+                                failed(self, e.to_string(), corrections[i]);
+                                return Err(e);
+                            }
+                        };
+                        let check = match &held {
+                            Some(h)
+                                if h.encloses
+                                    && (h.object == content.master.name
+                                        || h.object == content.slave.name) =>
+                            {
+                                let fc = follow_check(
+                                    &before,
+                                    &h.object,
+                                    &h.object_from_gripper,
+                                    &self.params.monitor,
+                                )?;
+                                self.log.put(
+                                    Topic::Events,
+                                    &serde_json::json!({ "subtask": subtask, "follow_check": &fc }),
+                                );
+                                (!fc.following).then(|| Failure {
+                                    subtask: subtask.to_owned(),
+                                    phase: Phase::Manipulation,
+                                    what: format!(
+                                        "the {} is {:.0} mm from where the gripper carries it",
+                                        h.object,
+                                        fc.error_m * 1e3
+                                    ),
+                                    expected_world_from_object: fc.expected_world_from_object,
+                                    observed_world_from_object: fc.observed_world_from_object,
+                                    world_from_gripper: before.gripper.world_from_gripper,
+                                    holding: holding(&before, &self.params.monitor),
+                                    object_follows: false,
+                                })
+                            }
+                            _ => None,
+                        };
+                        if check.is_none() {
+                            if let Err(e) = exec(self, &steps[cut..]) {
+                                failed(self, e.to_string(), corrections[i]);
+                                return Err(e);
+                            }
+                            done.truncate(i);
+                            done.push(current.clone());
+                            if content.release_after {
+                                held = None;
+                            }
+                        }
+                        check
+                    }
+                }
+            };
+            let Some(failure) = failure else {
+                self.reports.truncate(i);
+                self.reports.push(SubtaskReport {
+                    subtask_text: subtask.to_owned(),
+                    skill_id: current.0.clone(),
+                    skill_version: retrieved[i].skill.version,
+                    outcome: RunOutcome::Success,
+                    corrections: corrections[i],
+                });
+                i += 1;
+                continue;
+            };
+            // Correct.
+            let _t = timed(self.timings, "correct");
+            corrections[i] += 1;
+            self.log
+                .put(Topic::Events, &serde_json::json!({ "failure": &failure }));
+            if corrections[i] > self.params.max_corrections {
+                let reason = format!(
+                    "{}; {} corrections did not help",
+                    failure.what, self.params.max_corrections
+                );
+                failed(self, reason.clone(), corrections[i] - 1);
+                return Err(ExecutorError::CorrectionsExhausted {
+                    subtask: subtask.to_owned(),
+                    what: reason,
+                });
+            }
+            let (correction, recovery) = correct(self.inputs.reasoner, &failure, corrections[i])?;
+            self.log.put(
+                Topic::Events,
+                &serde_json::json!({ "correction": &correction, "recovery": &recovery }),
+            );
+            match recovery {
+                Recovery::Abort { reason } => {
+                    failed(self, reason.clone(), corrections[i]);
+                    return Err(ExecutorError::Aborted {
+                        subtask: subtask.to_owned(),
+                        reason,
+                    });
+                }
+                Recovery::Regrasp => {
+                    let steps = back_off(&failure.world_from_gripper, &self.params.adapt);
+                    let r = execute_steps(
+                        &mut *self.robot,
+                        subtask,
+                        &steps,
+                        self.params.feasibility.linear_speed_m_s,
+                        self.params.feasibility.angular_speed_rad_s,
+                        &mut self.log,
+                    );
+                    if let Err(e) = r.map_err(Self::robot_err(subtask)) {
+                        failed(self, e.to_string(), corrections[i]);
+                        return Err(e);
+                    }
+                    held = None;
+                    // Back to the grasp this subtask depends on; its later subtasks run again.
+                    let g = (0..=i)
+                        .rev()
+                        .find(|&k| retrieved[k].skill.content.phase == Phase::Grasp)
+                        .unwrap_or(i);
+                    if g != i {
+                        corrections[g] = corrections[g].max(corrections[i]);
+                    }
+                    done.truncate(g);
+                    self.reports.truncate(g);
+                    i = g;
+                }
+                Recovery::Retry { offset_m } => {
+                    offset = Some(offset_m);
+                }
+            }
+        }
+        Ok(())
+    }
+}
