@@ -9,5 +9,6 @@ pub mod inspect;
 pub mod learn;
 pub mod program_cli;
 pub mod reasoner_cli;
+pub mod run_local;
 pub mod sim;
 pub mod text_model;

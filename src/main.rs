@@ -139,6 +139,38 @@ enum SkillCommand {
         #[arg(long)]
         json: bool,
     },
+    /// Run an instruction with the edge executor on a sim robot (bridge on stdio, no Zenoh).
+    Run(SkillRunArgs),
+}
+
+/// `fmimic skill run` arguments (the executor on a sim robot over stdio).
+#[derive(clap::Args, Debug)]
+struct SkillRunArgs {
+    /// Learned task files (`fmimic learn --out`), repeatable: the skills and plans to use.
+    #[arg(long, required = true)]
+    skills: Vec<PathBuf>,
+    /// How the robot bridge is reached: `stdio` (a child `fmimic_sim.bridge --stdio`).
+    #[arg(long, default_value = "stdio", value_parser = ["stdio"])]
+    bridge: String,
+    /// The sim task and seed to reset the robot to.
+    #[arg(long)]
+    task: String,
+    #[arg(long, default_value = "seen", value_parser = ["seen", "unseen"])]
+    variant: String,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Perception noise of the sim bridge (σ, mm and degrees).
+    #[arg(long, default_value_t = 5.0)]
+    noise_mm: f64,
+    #[arg(long, default_value_t = 2.0)]
+    noise_deg: f64,
+    /// Write the run's MCAP log here.
+    #[arg(long)]
+    log: Option<PathBuf>,
+    #[arg(long)]
+    json: bool,
+    /// The instruction.
+    instruction: String,
 }
 
 #[derive(Subcommand, Debug)]
@@ -283,6 +315,31 @@ fn run(cli: Cli) -> Result<ExitCode> {
                 }
             }
             Ok(ExitCode::SUCCESS)
+        }
+        Command::Skill {
+            command: SkillCommand::Run(a),
+        } => {
+            let run = fmimic::run_local::LocalRun {
+                skills: a.skills,
+                task: a.task,
+                variant: if a.variant == "unseen" {
+                    fmimic_edge::robot::Variant::Unseen
+                } else {
+                    fmimic_edge::robot::Variant::Seen
+                },
+                seed: a.seed,
+                instruction: a.instruction,
+                noise_mm: a.noise_mm,
+                noise_deg: a.noise_deg,
+                log: a.log,
+            };
+            let _ = a.bridge;
+            let success = fmimic::run_local::run(&run, a.json)?;
+            Ok(if success {
+                ExitCode::SUCCESS
+            } else {
+                ExitCode::from(3)
+            })
         }
         Command::Bank(args) => fmimic::bank_cli::run(&data_dir, args).map(|()| ExitCode::SUCCESS),
         Command::Ground {

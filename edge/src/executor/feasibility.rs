@@ -221,8 +221,20 @@ mod tests {
         ];
         let params = FeasibilityParams::default();
         let none = BTreeSet::new();
-        let f_through = feasibility(&start, &through, &[obstacle.clone()], &none, &params);
-        let f_over = feasibility(&start, &over, &[obstacle.clone()], &none, &params);
+        let f_through = feasibility(
+            &start,
+            &through,
+            std::slice::from_ref(&obstacle),
+            &none,
+            &params,
+        );
+        let f_over = feasibility(
+            &start,
+            &over,
+            std::slice::from_ref(&obstacle),
+            &none,
+            &params,
+        );
         assert!(
             f_through.collisions > 0 && f_through.fraction < 1.0,
             "{f_through:?}"
