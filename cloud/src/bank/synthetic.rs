@@ -217,6 +217,8 @@ pub fn generate(seed: u64, index: u64) -> SyntheticSkill {
         release_after: phase == Phase::Manipulation,
         reproduction_error_m: None,
         program_error: None,
+        open_width_m: None,
+        symmetries: Default::default(),
     };
     SyntheticSkill {
         skill_id: format!("synth-{seed}-{index}"),

@@ -223,12 +223,13 @@ pub fn grasp_interaction(
     let camera_from_gripper = view.pose(&s.slave, frame)?.pose;
     let object_from_gripper = camera_from_object.inverse() * camera_from_gripper;
     // The approach: the gripper's last `approach_path_m` before the grasp, in the grasp frame
-    // (the object assumed still before it is grasped: its pose at the grasp).
+    // on the object as it stood before it was touched (at t_b): the grasp frame is taken when
+    // the object starts to move, so the object may already have moved a little with the hand.
     let path: Vec<(u32, Point3<f64>)> = frames_between(hand, 0, frame)
         .map(|(f, p)| (f, Point3::from(p.pose.translation.vector)))
         .collect();
     let start = path_start(&path, frame, params.approach_path_m);
-    let grasp_from_camera = camera_from_gripper.inverse();
+    let grasp_from_camera = (at_begin * object_from_gripper).inverse();
     let approach: Vec<TimedPose> = frames_between(hand, start, frame)
         .map(|(_, p)| TimedPose {
             t_s: p.t_s,

@@ -9,12 +9,15 @@ use std::time::Instant;
 
 use fmimic_shared::model::{
     GroundedDemo, KeypointFrame, ObjectMesh, ObjectProperties, Phase, Plan, Segment, SkillContent,
+    Symmetry,
 };
 use fmimic_shared::reasoner::{GraspGroupingRequest, Reasoner, ReasonerError};
 use fmimic_shared::validate::Validate;
 
 use super::LearnError;
 use super::grasp_constraints::grasp_region;
+use super::grasp_opening::grasp_opening_m;
+use super::held_object::prepare_demo;
 use super::keypoint_waypoint_extraction::{
     ExtractionParams, GraspInteraction, SegmentView, grasp_interaction, held_motion,
     manipulation_keypoints, manipulation_waypoints,
@@ -23,6 +26,7 @@ use super::manipulation_constraints::{
     ManipulationDemo, ProgramCheckParams, learn_manipulation_constraints,
 };
 use super::object_properties::{gripper_properties, properties};
+use super::object_symmetry::model_symmetry;
 use crate::grounding::ObjectModel;
 use crate::reasoner::offline::{mentions, release_gap_frames};
 
@@ -142,13 +146,58 @@ fn releases(demo: &GroundedDemo, grasp_end: u32) -> bool {
     u64::from(grasp_end + gap) < demo.frames.saturating_sub(1)
 }
 
+/// The symmetric objects among a demo's models.
+fn symmetries(models: &BTreeMap<String, ObjectModel>) -> Vec<(String, Symmetry)> {
+    models
+        .iter()
+        .filter_map(|(name, m)| model_symmetry(&m.points_in_object).map(|s| (name.clone(), s)))
+        .collect()
+}
+
 pub fn learn(
     demos: &[DemoInput<'_>],
     reasoner: &dyn Reasoner,
     params: &LearnerParams,
 ) -> Result<LearnedTask, LearnError> {
     let started = Instant::now();
+    let symmetric: Vec<Vec<(String, Symmetry)>> =
+        demos.iter().map(|d| symmetries(d.models)).collect();
+    let prepared: Vec<GroundedDemo> = demos
+        .iter()
+        .zip(&symmetric)
+        .enumerate()
+        .map(|(i, (d, s))| prepare_demo(i, d.demo, d.hand, s, &params.extraction))
+        .collect::<Result<_, _>>()?;
+    let inputs: Vec<DemoInput<'_>> = demos
+        .iter()
+        .zip(&prepared)
+        .map(|(d, demo)| DemoInput { demo, ..*d })
+        .collect();
+    let symmetric_first: BTreeMap<String, Symmetry> = symmetric
+        .first()
+        .cloned()
+        .unwrap_or_default()
+        .into_iter()
+        .collect();
+    let mut learned = learn_prepared(&inputs, &symmetric_first, reasoner, params)?;
+    learned.timing_s = started.elapsed().as_secs_f64();
+    Ok(learned)
+}
+
+fn learn_prepared(
+    demos: &[DemoInput<'_>],
+    symmetric: &BTreeMap<String, Symmetry>,
+    reasoner: &dyn Reasoner,
+    params: &LearnerParams,
+) -> Result<LearnedTask, LearnError> {
+    let started = Instant::now();
     let first = demos.first().ok_or(LearnError::NoDemos)?;
+    let symmetries_of = |names: &[&str]| -> BTreeMap<String, Symmetry> {
+        names
+            .iter()
+            .filter_map(|n| symmetric.get(*n).map(|s| ((*n).to_owned(), s.clone())))
+            .collect()
+    };
     let task_text = first.demo.task_text.clone().unwrap_or_default();
     for (i, d) in demos.iter().enumerate().skip(1) {
         if d.demo.task_text != first.demo.task_text {
@@ -238,6 +287,14 @@ pub fn learn(
                     release_after: false,
                     reproduction_error_m: None,
                     program_error: None,
+                    open_width_m: first
+                        .models
+                        .get(&segment.master)
+                        .zip(grasps.first())
+                        .and_then(|(m, (_, g))| {
+                            grasp_opening_m(&m.points_in_object.points, &g.object_from_gripper)
+                        }),
+                    symmetries: symmetries_of(&[&segment.master]),
                 };
                 skills.push(LearnedSkill {
                     skill_id: id(&segment.text, skills.len()),
@@ -284,6 +341,7 @@ pub fn learn(
                     &sources,
                     releases(first.demo, segment.end_frame),
                     objects.meshes_of(&[&held[0].master]),
+                    symmetries_of(&[&segment.master]),
                 )?);
             }
             Phase::Manipulation => {
@@ -337,6 +395,7 @@ pub fn learn(
                     &sources,
                     releases(first.demo, grasp_end),
                     meshes,
+                    symmetries_of(&[&segment.master, &segment.slave]),
                 )?);
             }
         }
@@ -382,6 +441,7 @@ fn manipulation_skill(
     sources: &[fmimic_shared::model::ContentHash],
     release_after: bool,
     meshes: Vec<ObjectMesh>,
+    symmetries: BTreeMap<String, Symmetry>,
 ) -> Result<LearnedSkill, LearnError> {
     let learned = learn_manipulation_constraints(text, demos, reasoner, &params.program)?;
     let first = &demos[0];
@@ -412,6 +472,8 @@ fn manipulation_skill(
         release_after,
         reproduction_error_m: learned.reproduction_error_m,
         program_error: learned.program_error,
+        open_width_m: None,
+        symmetries,
     };
     Ok(LearnedSkill {
         skill_id,

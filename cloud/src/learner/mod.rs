@@ -5,10 +5,13 @@
 
 mod error;
 pub mod grasp_constraints;
+pub mod grasp_opening;
+mod held_object;
 pub mod keypoint_waypoint_extraction;
 mod learn;
 pub mod manipulation_constraints;
 pub mod object_properties;
+pub mod object_symmetry;
 
 pub use error::LearnError;
 pub use grasp_constraints::grasp_region;

@@ -11,6 +11,14 @@ use crate::grounding::ObjectModel;
 /// the slave object of grasps and held motions.
 pub const GRIPPER_BBOX_M: [f64; 3] = [0.02, 0.1, 0.05];
 pub const GRIPPER: &str = "gripper";
+/// The parallel-jaw fingers in the TCP frame (y closing, z approach): tips `FINGER_TIP_M` past
+/// the TCP, `FINGER_LENGTH_M` long, `FINGER_DEPTH_M` wide along x, `FINGER_THICKNESS_M` thick;
+/// the widest opening (m).
+pub const FINGER_TIP_M: f64 = 0.015;
+pub const FINGER_LENGTH_M: f64 = 0.05;
+pub const FINGER_DEPTH_M: f64 = 0.02;
+pub const FINGER_THICKNESS_M: f64 = 0.012;
+pub const MAX_OPENING_M: f64 = 0.08;
 
 /// A category from a name: the name without a variant number (`block_2` → `block`).
 pub fn category(name: &str) -> String {

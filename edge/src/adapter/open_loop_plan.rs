@@ -15,7 +15,7 @@
 use nalgebra::{Isometry3, Translation3, Vector3};
 use serde::{Deserialize, Serialize};
 
-use fmimic_shared::model::{ObjectProperties, Phase, SkillContent, Waypoint, pose};
+use fmimic_shared::model::{ObjectProperties, Phase, SkillContent, Waypoint, canonical_pose, pose};
 use fmimic_shared::program::{ProgramInputs, ProgramLimits, run_program};
 
 use super::AdaptError;
@@ -83,9 +83,26 @@ impl Default for AdaptParams {
 struct Held {
     object: String,
     object_from_gripper: Isometry3<f64>,
+    open_width_m: f64,
 }
 
-fn find<'a>(
+/// The scene object `name` as `skill` sees it: in its canonical frame when the skill's learner
+/// found the object rotationally symmetric (its keypoint frames are in that frame).
+fn find(
+    scene: &[SceneObject],
+    skill_id: &str,
+    skill: &SkillContent,
+    name: &str,
+) -> Result<SceneObject, AdaptError> {
+    let o = find_raw(scene, skill_id, name)?;
+    let mut o = o.clone();
+    if let Some(symmetry) = skill.symmetries.get(name) {
+        o.world_from_object = canonical_pose(&o.world_from_object, symmetry);
+    }
+    Ok(o)
+}
+
+fn find_raw<'a>(
     scene: &'a [SceneObject],
     skill_id: &str,
     name: &str,
@@ -195,7 +212,7 @@ pub fn plan_open_loop(
     for (skill_id, skill) in skills {
         match skill.phase {
             Phase::Grasp => {
-                let object = find(scene, skill_id, &skill.master.name)?;
+                let object = find(scene, skill_id, skill, &skill.master.name)?;
                 let region =
                     skill
                         .grasp_regions
@@ -215,7 +232,8 @@ pub fn plan_open_loop(
                     })
                     .unwrap_or_default();
                 let start = approach.first().copied().unwrap_or(world_from_grasp);
-                out.gripper(params.open_width_m, params.grasp_force_n);
+                let open_width_m = skill.open_width_m.unwrap_or(params.open_width_m);
+                out.gripper(open_width_m, params.grasp_force_n);
                 if let Some(l) = out.last {
                     // Up from wherever the gripper is, across above the approach start.
                     let z = l.translation.z.max(start.translation.z) + params.transit_clearance_m;
@@ -233,6 +251,7 @@ pub fn plan_open_loop(
                 held = Some(Held {
                     object: object.name.clone(),
                     object_from_gripper: grasp,
+                    open_width_m,
                 });
             }
             Phase::Manipulation if skill.slave.category == "gripper" => {
@@ -243,7 +262,7 @@ pub fn plan_open_loop(
                         skill_id: skill_id.clone(),
                         slave: skill.master.name.clone(),
                     })?;
-                let object = find(scene, skill_id, &skill.master.name)?;
+                let object = find(scene, skill_id, skill, &skill.master.name)?;
                 let master = object
                     .properties
                     .clone()
@@ -263,7 +282,7 @@ pub fn plan_open_loop(
                     .collect();
                 out.path(&poses, "held motion");
                 if skill.release_after {
-                    release(&mut out, params);
+                    release(&mut out, params, h.open_width_m);
                     held = None;
                 }
             }
@@ -275,8 +294,8 @@ pub fn plan_open_loop(
                         skill_id: skill_id.clone(),
                         slave: skill.slave.name.clone(),
                     })?;
-                let target = find(scene, skill_id, &skill.master.name)?;
-                let tool = find(scene, skill_id, &skill.slave.name)?;
+                let target = find(scene, skill_id, skill, &skill.master.name)?;
+                let tool = find(scene, skill_id, skill, &skill.slave.name)?;
                 let keypoint = |i: u32| {
                     skill
                         .keypoint_frames
@@ -323,7 +342,7 @@ pub fn plan_open_loop(
                 }
                 out.path(&poses, "manipulation");
                 if skill.release_after {
-                    release(&mut out, params);
+                    release(&mut out, params, h.open_width_m);
                     held = None;
                 }
             }
@@ -332,8 +351,8 @@ pub fn plan_open_loop(
     Ok(OpenLoopPlan { steps: out.steps })
 }
 
-fn release(out: &mut Steps<'_>, params: &AdaptParams) {
-    out.gripper(params.open_width_m, params.grasp_force_n);
+fn release(out: &mut Steps<'_>, params: &AdaptParams, open_width_m: f64) {
+    out.gripper(open_width_m, params.grasp_force_n);
     if let Some(l) = out.last {
         out.move_to(Steps::raised(&l, params.lift_m * 0.5), "retreat", true);
     }

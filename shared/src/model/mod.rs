@@ -14,6 +14,7 @@ pub mod pose;
 mod report;
 mod segment;
 mod skill;
+mod symmetry;
 
 pub use constraints::{GraspRegion, ProgramLanguage, SemanticConstraint, SkillProgram};
 pub use grounded::{EntityTrack, GroundedDemo};
@@ -25,3 +26,4 @@ pub use plan::{Plan, Relation, RelationKind, TaskObject};
 pub use report::{RunOutcome, RunReport, SubtaskReport};
 pub use segment::{Phase, Segment};
 pub use skill::{Skill, SkillContent, SkillStatus, ValidationSummary};
+pub use symmetry::{Symmetry, canonical_pose};

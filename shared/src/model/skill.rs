@@ -1,10 +1,12 @@
 //! Skill records of the knowledge bank B: immutable versions with a lifecycle status.
 
+use std::collections::BTreeMap;
+
 use serde::{Deserialize, Serialize};
 
 use super::{
     ContentHash, GraspRegion, KeypointFrame, ObjectProperties, Phase, SemanticConstraint,
-    SkillProgram, Waypoint,
+    SkillProgram, Symmetry, Waypoint,
 };
 use crate::validate::{self as v, Validate, ValidationError};
 
@@ -53,6 +55,14 @@ pub struct SkillContent {
     /// Why the reasoner's programs were rejected, when no program was accepted.
     #[serde(default)]
     pub program_error: Option<String>,
+    /// A grasp's finger opening before it closes (m): the grasped part's width across the
+    /// fingers with clearance, short of the object's next part (a drawer front behind its handle).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub open_width_m: Option<f64>,
+    /// The skill's objects whose models are rotationally symmetric: their keypoint frames are in
+    /// the canonical frame (`canonical_pose`), and so must the perceived poses be.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub symmetries: BTreeMap<String, Symmetry>,
 }
 
 /// Outcome of a simulation validation job attached to a skill version.
@@ -127,6 +137,13 @@ impl Validate for SkillContent {
         }
         if let Some(e) = &self.program_error {
             v::text("program_error", e, v::MAX_TEXT_BYTES)?;
+        }
+        if let Some(w) = self.open_width_m {
+            v::in_range("open_width_m", w, 0.0, 1.0)?;
+        }
+        v::items("symmetries", self.symmetries.len(), 1024)?;
+        for name in self.symmetries.keys() {
+            v::name(&format!("symmetries[{name:?}]"), name)?;
         }
         Ok(())
     }

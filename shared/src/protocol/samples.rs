@@ -149,6 +149,8 @@ fn skill() -> Skill {
         release_after: true,
         reproduction_error_m: Some(0.0012),
         program_error: None,
+        open_width_m: None,
+        symmetries: Default::default(),
     };
     let mut s = Skill::new_candidate("pour_cup_to_bowl".into(), 2, 1_700_000_000_000, content);
     s.validation = Some(ValidationSummary {
