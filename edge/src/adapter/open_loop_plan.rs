@@ -351,8 +351,10 @@ pub fn plan_open_loop(
     Ok(OpenLoopPlan { steps: out.steps })
 }
 
-fn release(out: &mut Steps<'_>, params: &AdaptParams, open_width_m: f64) {
-    out.gripper(open_width_m, params.grasp_force_n);
+/// Opens the fingers at least as wide as for the grasp (wider frees an object the fingers
+/// press on) and backs off upward.
+fn release(out: &mut Steps<'_>, params: &AdaptParams, grasp_width_m: f64) {
+    out.gripper(grasp_width_m.max(params.open_width_m), params.grasp_force_n);
     if let Some(l) = out.last {
         out.move_to(Steps::raised(&l, params.lift_m * 0.5), "retreat", true);
     }
