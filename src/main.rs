@@ -78,6 +78,9 @@ enum Command {
         /// Smooth the object tracks (factor graph with a motion prior) after ICP tracking.
         #[arg(long)]
         smooth: bool,
+        /// Channel map: a TOML file, or a preset name (sim, realsense, orbbec).
+        #[arg(long, value_name = "FILE")]
+        channels: Option<PathBuf>,
     },
     /// Learn a task's skills from its demos: grounding, keypoints and waypoints, grasp regions,
     /// skill programs checked against the demos; prints the skills and their reproduction error.
@@ -293,8 +296,12 @@ fn run(cli: Cli) -> Result<ExitCode> {
             png,
             keyframe,
             smooth,
+            channels,
         } => {
             let mut params = fmimic_cloud::grounding::GroundingParams::default();
+            if let Some(spec) = &channels {
+                params.channels = fmimic_cloud::ingest::ChannelMap::load(spec)?;
+            }
             if smooth {
                 params.smoothing = Some(fmimic_cloud::grounding::SmoothingParams::default());
             }
@@ -315,14 +322,25 @@ fn run(cli: Cli) -> Result<ExitCode> {
             let text = serde_json::to_string_pretty(&grounded)?;
             std::fs::write(&out, &text).with_context(|| format!("writing {}", out.display()))?;
             if let Some(file) = &png {
-                fmimic::ground_png::write(&demo, &grounded, keyframe, file)?;
+                fmimic::ground_png::write_with_channels(
+                    &demo,
+                    &grounded,
+                    keyframe,
+                    &params.channels,
+                    file,
+                )?;
             }
             if eval {
                 let metadata = fmimic_cloud::grounding::demo_metadata(&demo)?;
                 let hand = fmimic_cloud::grounding::demonstrator_entity(&metadata, &params.video)
                     .context("the recording names no demonstrator (gripper or hand)")?;
-                let evaluation =
-                    fmimic_cloud::grounding::evaluate(&demo, &grounded, timings, &hand)?;
+                let evaluation = fmimic_cloud::grounding::evaluate(
+                    &demo,
+                    &grounded,
+                    timings,
+                    &hand,
+                    &params.channels,
+                )?;
                 let mut value = serde_json::to_value(&evaluation)?;
                 value["stored"] = serde_json::Value::String(out.display().to_string());
                 if json {

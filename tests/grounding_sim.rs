@@ -81,7 +81,14 @@ fn grounds_a_pick_and_place_demo() {
         fmimic_cloud::grounding::demonstrator_entity(&metadata, &GroundingParams::default().video)
             .unwrap();
     assert_eq!(hand, "gripper");
-    let e = fmimic_cloud::grounding::evaluate(&path, &demo, timings, &hand).unwrap();
+    let e = fmimic_cloud::grounding::evaluate(
+        &path,
+        &demo,
+        timings,
+        &hand,
+        &fmimic_cloud::ingest::ChannelMap::default(),
+    )
+    .unwrap();
     assert!(
         e.segments.labels_correct && e.segments.expected_count == 2,
         "{:?}",

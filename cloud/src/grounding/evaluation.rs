@@ -10,9 +10,13 @@ use nalgebra::Isometry3;
 use serde::Serialize;
 
 use super::ground::{GroundingError, GroundingTimings};
+use super::object_model::ObjectModel;
+use super::object_symmetry::ObjectSymmetry;
 use super::subtask_recognition::{SubtaskLabel, subtask_request};
 use super::video_parsing::ContactInterval;
-use crate::ingest::{ChannelMap, FrameReader, IngestError, McapEvent, McapStream};
+use crate::ingest::{
+    ChannelMap, FrameReader, IngestError, McapEvent, McapStream, read_demo_metadata,
+};
 use crate::reasoner::offline::label_contacts;
 
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
@@ -44,10 +48,14 @@ impl Stats {
 
 #[derive(Debug, Clone, Serialize)]
 pub struct TrackErrors {
+    /// Distance of the object origins; for a symmetric object, to the true origin moved by
+    /// the symmetry that best explains the estimate.
     pub translation_mm: Stats,
-    /// Raw rotation angle; rotationally symmetric objects (cups, plates) have no true rotation
-    /// about their axis, so read it with `objects` below.
+    /// Rotation angle modulo the object's symmetry (`object_symmetry`): a cup or a plate has
+    /// no true rotation about its axis, a box none between its half turns.
     pub rotation_deg: Stats,
+    /// The plain rotation angle, symmetry ignored.
+    pub rotation_raw_deg: Stats,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -180,32 +188,74 @@ pub fn true_segments(
 /// (estimate, ground truth) pose pairs.
 type PosePairs = Vec<(Isometry3<f64>, Isometry3<f64>)>;
 
-fn errors(pairs: &[(Isometry3<f64>, Isometry3<f64>)]) -> TrackErrors {
-    let t: Vec<f64> = pairs
+/// Per pose pair: (translation mm, rotation modulo symmetry °, plain rotation °).
+fn pair_errors(
+    pairs: &[(Isometry3<f64>, Isometry3<f64>)],
+    symmetry: &ObjectSymmetry,
+) -> Vec<[f64; 3]> {
+    pairs
         .iter()
-        .map(|(e, g)| (e.translation.vector - g.translation.vector).norm() * 1e3)
-        .collect();
-    let r: Vec<f64> = pairs
-        .iter()
-        .map(|(e, g)| e.rotation.angle_to(&g.rotation).to_degrees())
-        .collect();
+        .map(|(e, g)| {
+            let s = symmetry.pose_error(e, g);
+            [
+                s.translation_m * 1e3,
+                s.rotation_rad.to_degrees(),
+                e.rotation.angle_to(&g.rotation).to_degrees(),
+            ]
+        })
+        .collect()
+}
+
+fn stats_of(errors: &[[f64; 3]]) -> TrackErrors {
+    let column = |k: usize| errors.iter().map(|e| e[k]).collect::<Vec<f64>>();
     TrackErrors {
-        translation_mm: Stats::of(&t),
-        rotation_deg: Stats::of(&r),
+        translation_mm: Stats::of(&column(0)),
+        rotation_deg: Stats::of(&column(1)),
+        rotation_raw_deg: Stats::of(&column(2)),
     }
 }
 
-/// Scores a grounded demo against the ground truth of its recording.
+fn errors(pairs: &[(Isometry3<f64>, Isometry3<f64>)]) -> TrackErrors {
+    stats_of(&pair_errors(pairs, &ObjectSymmetry::none()))
+}
+
+/// Each object's symmetry, from its model in the recording's metadata (none when the
+/// recording describes no such object).
+fn symmetries(
+    path: &Path,
+    names: impl Iterator<Item = String>,
+) -> Result<BTreeMap<String, ObjectSymmetry>, GroundingError> {
+    let metadata = read_demo_metadata(path)?;
+    let mut out = BTreeMap::new();
+    for name in names {
+        let symmetry = match metadata.objects.iter().find(|o| o.name == name) {
+            Some(o) => ObjectModel::from_description(o)
+                .and_then(|m| ObjectSymmetry::of(&m))
+                .map_err(|source| GroundingError::Geometry {
+                    path: path.to_owned(),
+                    frame: 0,
+                    source,
+                })?,
+            None => ObjectSymmetry::none(),
+        };
+        out.insert(name, symmetry);
+    }
+    Ok(out)
+}
+
+/// Scores a grounded demo against the ground truth of its recording, whose topics `channels`
+/// names (the `/gt/…` ones included).
 pub fn evaluate(
     path: &Path,
     demo: &GroundedDemo,
     timings: GroundingTimings,
     hand: &str,
+    channels: &ChannelMap,
 ) -> Result<GroundingEvaluation, GroundingError> {
     // Ground truth per frame time (ns).
     let mut gt_objects: BTreeMap<u64, BTreeMap<String, Isometry3<f64>>> = BTreeMap::new();
     let mut gt_gripper: BTreeMap<u64, Isometry3<f64>> = BTreeMap::new();
-    for frame in FrameReader::open(path, ChannelMap::default(), true)? {
+    for frame in FrameReader::open(path, channels.clone(), true)?.without_color() {
         let frame = frame?;
         if let Some(g) = frame.gt_camera_from_gripper {
             gt_gripper.insert(frame.log_time_ns, g);
@@ -235,7 +285,18 @@ pub fn evaluate(
             }
         }
     }
-    let all: Vec<_> = object_pairs.values().flatten().copied().collect();
+    let symmetry = symmetries(path, object_pairs.keys().cloned())?;
+    let per_object: BTreeMap<String, Vec<[f64; 3]>> = object_pairs
+        .iter()
+        .map(|(name, pairs)| {
+            let s = symmetry
+                .get(name)
+                .cloned()
+                .unwrap_or_else(ObjectSymmetry::none);
+            (name.clone(), pair_errors(pairs, &s))
+        })
+        .collect();
+    let all: Vec<[f64; 3]> = per_object.values().flatten().copied().collect();
     let expected = true_segments(
         &true_contacts(path, hand)?,
         hand,
@@ -254,10 +315,10 @@ pub fn evaluate(
             .max(u64::from(s.end_frame).abs_diff(e.end_frame));
     }
     Ok(GroundingEvaluation {
-        tracking: errors(&all),
-        objects: object_pairs
+        tracking: stats_of(&all),
+        objects: per_object
             .iter()
-            .map(|(k, v)| (k.clone(), errors(v)))
+            .map(|(k, v)| (k.clone(), stats_of(v)))
             .collect(),
         gripper: errors(&gripper_pairs),
         segments: SegmentScore {

@@ -8,7 +8,9 @@ use std::io::Read;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use fmimic_shared::geometry::GeometryError;
+use fmimic_shared::geometry::{
+    BackProjectionOptions, GeometryError, InstanceMask, back_project_depth,
+};
 use fmimic_shared::model::{ContentHash, EntityTrack, GroundedDemo, Segment, TimedPose};
 use fmimic_shared::reasoner::Reasoner;
 use fmimic_shared::validate::{SCHEMA_VERSION, Validate, ValidationError};
@@ -37,6 +39,8 @@ pub struct GroundingParams {
     /// Objects are tracked on every `tracking_stride`-th frame (and the last); the smoother
     /// fills the frames in between from the motion prior.
     pub tracking_stride: u64,
+    /// Which topic holds what (`fmimic ground --channels FILE|preset`); the sim's by default.
+    pub channels: ChannelMap,
 }
 
 impl Default for GroundingParams {
@@ -46,6 +50,7 @@ impl Default for GroundingParams {
             tracker: TrackerParams::default(),
             smoothing: None,
             tracking_stride: 1,
+            channels: ChannelMap::default(),
         }
     }
 }
@@ -182,6 +187,7 @@ pub fn ground(
         &not_objects,
         task_text.as_deref(),
         reasoner,
+        &params.channels,
     )?;
     let task_text = Some(recognition.task_text);
     let task_recognition = t.elapsed().as_secs_f64();
@@ -204,7 +210,7 @@ pub fn ground(
     let (mut video_parsing, mut object_points) = (0.0, 0.0);
     let pass = Instant::now();
     let last_frame = metadata.frames.map(|n| n.saturating_sub(1));
-    for frame in FrameReader::open(path, ChannelMap::default(), false)? {
+    for frame in FrameReader::open(path, params.channels.clone(), false)?.without_color() {
         let frame = frame?;
         frames += 1;
         let t = Instant::now();
@@ -227,18 +233,28 @@ pub fn ground(
             continue;
         }
         let t = Instant::now();
+        let pixel_stride = params.video.pixel_stride(frame.intrinsics.width);
         for (object, cloud) in candidates.iter().zip(&mut clouds) {
-            let Some(points) = frame.points_of(object.mask_id) else {
+            let Some(labels) = frame.mask.as_deref() else {
                 return Err(metadata_error(format!(
                     "frame {} has no instance mask",
                     frame.index
                 )));
             };
-            let points = points.map_err(|source| GroundingError::Geometry {
-                path: path.to_owned(),
-                frame: frame.index,
-                source,
-            })?;
+            let options = BackProjectionOptions {
+                stride: pixel_stride,
+                mask: Some(InstanceMask {
+                    labels,
+                    label: object.mask_id,
+                }),
+            };
+            let points = back_project_depth(&frame.intrinsics, frame.depth.as_image(), &options)
+                .map_err(|source| GroundingError::Geometry {
+                    path: path.to_owned(),
+                    frame: frame.index,
+                    source,
+                })?
+                .points_in_camera;
             cloud.push((frame.index, strided(points, params.tracker.max_icp_points)));
         }
         object_points += t.elapsed().as_secs_f64();

@@ -9,6 +9,7 @@ pub mod ground;
 pub mod interaction_estimation;
 pub mod object_model;
 pub mod object_pose_tracking;
+pub mod object_symmetry;
 pub mod pose_smoothing;
 pub mod se3;
 pub mod subtask_recognition;
@@ -24,12 +25,17 @@ pub use interaction_estimation::{
     GripperSource, HandPoseError, gripper_in_camera, gripper_pose_from_hand,
 };
 pub use object_model::ObjectModel;
-pub use object_pose_tracking::{ObjectTracker, PoseError, PoseEstimate, TrackerParams, pose_error};
+pub use object_pose_tracking::{
+    ObjectTracker, PoseError, PoseEstimate, TrackerParams, TrackerStats, pose_error,
+};
+pub use object_symmetry::{ObjectSymmetry, SymmetricPoseError};
 pub use pose_smoothing::{
     PoseMeasurement, SmoothedTrack, SmoothingError, SmoothingParams, smooth_track,
 };
 pub use subtask_recognition::{SubtaskLabel, recognize_subtasks, subtask_request};
-pub use track_drawing::{Background, TrackDrawing, TrackDrawingError, draw_tracks};
+pub use track_drawing::{
+    Background, TrackDrawing, TrackDrawingError, draw_tracks, draw_tracks_with_channels,
+};
 pub use video_parsing::{
     ContactInterval, VideoParser, VideoParsingError, VideoParsingParams, contact_markers,
     parse_video,

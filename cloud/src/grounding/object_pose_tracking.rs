@@ -29,13 +29,19 @@ pub struct TrackerParams {
     pub hypotheses: u64,
     /// Frame-to-frame ICP correspondence distance, metres.
     pub tracking_distance_m: f64,
-    /// Observed points used per ICP step at most (uniformly strided).
+    /// Observed points used per ICP step at most (uniformly strided) in detection refinement.
     pub max_icp_points: usize,
+    /// Observed points per frame-to-frame ICP step at most (uniformly strided): a few
+    /// hundred constrain a rigid pose as well as thousands do, at a fraction of the cost.
+    pub tracking_points: usize,
+    /// Tracking-quality gate: a frame-to-frame estimate is kept when at least this fraction of
+    /// the observed points lies within `tracking_distance_m` of the model.
+    pub min_tracking_fitness: f64,
+    /// When the prediction fails the gate, ICP from the last pose with correspondences this
+    /// far, metres, before a global re-detection.
+    pub recovery_distance_m: f64,
     /// Detection screens every start (RANSAC hypotheses, cube rotations) by ICP on this many
-    /// observed points, then refines the best `refined_starts` on `max_icp_points`. Fewer
-    /// screening points are faster but pick the wrong flip of a plate more often (measured on
-    /// put_fruit_on_plate at 640×480: 300 points gave a 16 mm median error), so the default
-    /// screens on all of them.
+    /// observed points, then refines the best `refined_starts` on `max_icp_points`.
     pub screening_points: usize,
     pub refined_starts: usize,
 }
@@ -50,10 +56,41 @@ impl Default for TrackerParams {
             hypotheses: 6,
             tracking_distance_m: 0.01,
             max_icp_points: 3000,
-            screening_points: 3000,
-            refined_starts: 1,
+            tracking_points: 800,
+            min_tracking_fitness: 0.5,
+            recovery_distance_m: 0.05,
+            screening_points: 600,
+            refined_starts: 3,
         }
     }
+}
+
+impl TrackerParams {
+    /// The tracker as it was before the tracking-quality gate and the subsampling: every
+    /// frame-to-frame step on `max_icp_points`, no recovery before a re-detection, detection
+    /// screened on every point. Kept for the speed benchmark's comparison.
+    pub fn unsampled() -> Self {
+        Self {
+            tracking_points: 3000,
+            recovery_distance_m: 0.0,
+            screening_points: 3000,
+            refined_starts: 1,
+            ..Self::default()
+        }
+    }
+}
+
+/// What the tracker did, frame by frame, so far.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct TrackerStats {
+    /// Frames given to [`ObjectTracker::track`] with enough points.
+    pub frames: usize,
+    /// Frames kept from the constant-velocity prediction.
+    pub predicted: usize,
+    /// Frames kept by the recovery from the last pose.
+    pub recovered: usize,
+    /// Global registrations (the first detection and every re-detection).
+    pub detections: usize,
 }
 
 /// One pose estimate and how well the observation supports it.
@@ -76,8 +113,7 @@ pub struct ObjectTracker {
     last: Option<PoseEstimate>,
     /// The estimate before `last`, for the constant-velocity prediction.
     previous: Option<PoseEstimate>,
-    /// Global registrations run so far (the first detection and every re-detection).
-    detections: usize,
+    stats: TrackerStats,
     /// The model's downsampled cloud and FPFH features, computed once.
     model_down: PointCloud,
     model_features: Vec<fmimic_shared::geometry::FpfhFeature>,
@@ -111,7 +147,7 @@ impl ObjectTracker {
             voxel_m,
             last: None,
             previous: None,
-            detections: 0,
+            stats: TrackerStats::default(),
             model_down,
             model_features,
         })
@@ -123,7 +159,12 @@ impl ObjectTracker {
 
     /// Global registrations run so far (the first detection and every re-detection).
     pub fn detections(&self) -> usize {
-        self.detections
+        self.stats.detections
+    }
+
+    /// What the tracker did so far.
+    pub fn stats(&self) -> TrackerStats {
+        self.stats
     }
 
     /// The latest estimate.
@@ -149,20 +190,6 @@ impl ObjectTracker {
             global: GlobalRegistrationParams::new(1.5 * v),
             icp: IcpParams::new(v),
         }
-    }
-
-    fn refine(
-        &self,
-        observed: &[Point3<f64>],
-        object_from_camera: &Isometry3<f64>,
-        distance: f64,
-    ) -> Result<PoseEstimate, GeometryError> {
-        self.refine_on(
-            observed,
-            object_from_camera,
-            distance,
-            self.params.max_icp_points,
-        )
     }
 
     fn refine_on(
@@ -219,7 +246,7 @@ impl ObjectTracker {
                 required: self.params.min_points,
             });
         }
-        self.detections += 1;
+        self.stats.detections += 1;
         let observed = PointCloud::new(points_in_camera.to_vec());
         let (source_down, source_features) = prepare_features(
             &observed,
@@ -349,9 +376,34 @@ impl ObjectTracker {
         Some(renormalized(&p))
     }
 
-    /// The next frame: ICP from the previous pose; re-initialises when tracking was lost.
-    /// Too few points (occlusion), or a frame the object cannot be found in, keeps the previous
-    /// pose and returns `None`; bad input (non-finite points) is an error.
+    /// ICP from `camera_from_object` through the correspondence distances `distances_m` in
+    /// turn, on at most `max_points` observed points; `None` when it loses the object.
+    fn follow(
+        &self,
+        observed: &[Point3<f64>],
+        camera_from_object: &Isometry3<f64>,
+        distances_m: &[f64],
+        max_points: usize,
+    ) -> Result<Option<PoseEstimate>, GeometryError> {
+        let mut pose = *camera_from_object;
+        let mut estimate = None;
+        for &d in distances_m {
+            match lost_as_none(self.refine_on(observed, &pose.inverse(), d, max_points))? {
+                Some(e) => {
+                    pose = e.camera_from_object;
+                    estimate = Some(e);
+                }
+                None => return Ok(None),
+            }
+        }
+        Ok(estimate)
+    }
+
+    /// The next frame: coarse-to-fine ICP from the constant-velocity prediction, kept when it
+    /// passes the tracking-quality gate; else ICP from the last pose with a wide window; a
+    /// global re-detection only when both fail. Too few points (occlusion), or a frame the
+    /// object cannot be found in, keeps the previous pose and returns `None`; bad input
+    /// (non-finite points) is an error.
     pub fn track(
         &mut self,
         points_in_camera: &[Point3<f64>],
@@ -360,37 +412,48 @@ impl ObjectTracker {
             return Ok(None);
         }
         fmimic_shared::geometry::check_points(points_in_camera, "object pose tracking")?;
-        // Coarse-to-fine ICP from the constant-velocity prediction.
+        self.stats.frames += 1;
         let d = self.params.tracking_distance_m;
-        let refined = match self.predicted() {
-            Some(prediction) => {
-                match lost_as_none(self.refine(points_in_camera, &prediction.inverse(), 3.0 * d))? {
-                    Some(coarse) => lost_as_none(self.refine(
-                        points_in_camera,
-                        &coarse.camera_from_object.inverse(),
-                        d,
-                    ))?,
-                    None => None,
-                }
-            }
+        let n = self.params.tracking_points;
+        let passes = |e: &PoseEstimate| e.fitness >= self.params.min_tracking_fitness;
+        let predicted = match self.predicted() {
+            Some(prediction) => self.follow(points_in_camera, &prediction, &[3.0 * d, d], n)?,
             None => None,
         };
+        if let Some(e) = predicted.filter(passes) {
+            self.stats.predicted += 1;
+            self.previous = self.last;
+            self.last = Some(e);
+            return Ok(Some(e));
+        }
+        let recovered = match self.last {
+            Some(last) if self.params.recovery_distance_m > 3.0 * d => self.follow(
+                points_in_camera,
+                &last.camera_from_object,
+                &[self.params.recovery_distance_m, 3.0 * d, d],
+                n,
+            )?,
+            _ => None,
+        };
+        if let Some(e) = recovered.filter(passes) {
+            self.stats.recovered += 1;
+            self.previous = None;
+            self.last = Some(e);
+            return Ok(Some(e));
+        }
         // A weak track is replaced by a fresh detection only when that explains the view better.
         let voxel_m = self.voxel_m;
         let score = |e: &PoseEstimate| e.fitness - e.inlier_rmse_m / voxel_m;
-        let estimate = match refined {
-            Some(e) if e.fitness >= 0.5 => Some(e),
-            weak => match (weak, lost_as_none(self.initialize(points_in_camera))?) {
-                (Some(t), Some(i)) => Some(if score(&i) > score(&t) { i } else { t }),
-                (t, i) => i.or(t),
-            },
+        let weak = match (predicted, recovered) {
+            (Some(p), Some(r)) => Some(if score(&r) > score(&p) { r } else { p }),
+            (p, r) => p.or(r),
+        };
+        let estimate = match (weak, lost_as_none(self.initialize(points_in_camera))?) {
+            (Some(t), Some(i)) => Some(if score(&i) > score(&t) { i } else { t }),
+            (t, i) => i.or(t),
         };
         if let Some(e) = estimate {
-            self.previous = if refined.is_some_and(|r| r.fitness >= 0.5) {
-                self.last
-            } else {
-                None
-            };
+            self.previous = None;
             self.last = Some(e);
         }
         Ok(estimate)

@@ -45,12 +45,14 @@ pub fn recognize_task(
     ignored: &[String],
     task_hint: Option<&str>,
     reasoner: &dyn Reasoner,
+    channels: &ChannelMap,
 ) -> Result<TaskRecognition, GroundingError> {
     let bad = |reason: String| GroundingError::Metadata {
         path: path.to_owned(),
         reason,
     };
-    let first = FrameReader::open(path, ChannelMap::default(), false)?
+    let first = FrameReader::open(path, channels.clone(), false)?
+        .without_color()
         .next()
         .ok_or_else(|| bad("no frames".into()))??;
     let mut detections = Vec::new();

@@ -67,11 +67,22 @@ pub struct TrackDrawing {
     pub colors: Vec<(String, Rgb)>,
 }
 
-/// Draws `demo` (grounded from the recording at `path`) over its keyframe number `keyframe`.
+/// Draws `demo` (grounded from the recording at `path`, the sim's channels) over its keyframe
+/// number `keyframe`.
 pub fn draw_tracks(
     path: &Path,
     demo: &GroundedDemo,
     keyframe: usize,
+) -> Result<TrackDrawing, TrackDrawingError> {
+    draw_tracks_with_channels(path, demo, keyframe, &ChannelMap::default())
+}
+
+/// [`draw_tracks`] for a recording whose topics `channels` names.
+pub fn draw_tracks_with_channels(
+    path: &Path,
+    demo: &GroundedDemo,
+    keyframe: usize,
+    channels: &ChannelMap,
 ) -> Result<TrackDrawing, TrackDrawingError> {
     let kf = keyframes(demo.frames, demo.fps);
     let frame_index = *kf
@@ -82,7 +93,7 @@ pub fn draw_tracks(
             available: kf.len(),
         })?;
     let mut frame = None;
-    for f in FrameReader::open(path, ChannelMap::default(), false)? {
+    for f in FrameReader::open(path, channels.clone(), false)?.without_color() {
         let f = f?;
         if f.index == frame_index {
             frame = Some(f);
@@ -95,13 +106,14 @@ pub fn draw_tracks(
         frame: frame_index,
     })?;
     let k = frame.intrinsics;
-    let (mut canvas, background) = match keyframe_color(path, frame.log_time_ns, &k)? {
-        Ok(canvas) => (canvas, Background::Color),
-        Err(reason) => (
-            shaded_depth(&frame.depth, &k)?,
-            Background::Depth { reason },
-        ),
-    };
+    let (mut canvas, background) =
+        match keyframe_color(path, &channels.color, frame.log_time_ns, &k)? {
+            Ok(canvas) => (canvas, Background::Color),
+            Err(reason) => (
+                shaded_depth(&frame.depth, &k)?,
+                Background::Depth { reason },
+            ),
+        };
 
     let mut colors: Vec<(String, Rgb)> = Vec::new();
     let mut color_of = |name: &str| -> Rgb {
@@ -296,14 +308,18 @@ fn shaded_depth(depth: &DepthBuffer, k: &PinholeIntrinsics) -> Result<Canvas, Re
     Canvas::from_rgb8(w, h, rgb)
 }
 
-/// The colour image logged at `log_time_ns` on [`COLOR_TOPIC`], as a canvas of the camera's
-/// size. The inner `Err` says why there is none to use (no channel, JPEG, another size…);
-/// the outer one is a recording that does not read.
+/// The colour image logged at `log_time_ns` on `topic` (the sim's is [`COLOR_TOPIC`]), as a
+/// canvas of the camera's size. The inner `Err` says why there is none to use (no channel,
+/// JPEG, another size…); the outer one is a recording that does not read.
 fn keyframe_color(
     path: &Path,
+    topic: &str,
     log_time_ns: u64,
     k: &PinholeIntrinsics,
 ) -> Result<Result<Canvas, String>, IngestError> {
+    if topic.is_empty() {
+        return Ok(Err("the channel map names no colour topic".into()));
+    }
     let mut stream = McapStream::open(path)?;
     while let Some(event) = stream.next_event() {
         let McapEvent::Message {
@@ -314,14 +330,14 @@ fn keyframe_color(
         else {
             continue;
         };
-        if channel.topic != COLOR_TOPIC || t < log_time_ns {
+        if channel.topic != topic || t < log_time_ns {
             continue;
         }
         if t > log_time_ns {
             break;
         }
         let Some(schema) = &channel.schema else {
-            return Ok(Err(format!("{COLOR_TOPIC} has no schema")));
+            return Ok(Err(format!("{topic} has no schema")));
         };
         let d = match ProtobufDecoder::new(schema) {
             Ok(d) => d,
@@ -353,9 +369,7 @@ fn keyframe_color(
             }
         }));
     }
-    Ok(Err(format!(
-        "no {COLOR_TOPIC} message at t = {log_time_ns} ns"
-    )))
+    Ok(Err(format!("no {topic} message at t = {log_time_ns} ns")))
 }
 
 /// A Foxglove RawImage (rgb8, bgr8, rgba8, bgra8, mono8) as an rgb8 canvas.

@@ -60,6 +60,11 @@ pub struct VideoParsingParams {
     pub hand_entities: Vec<String>,
     /// Keep object–object intervals that begin at the first frame.
     pub keep_initial_object_contacts: bool,
+    /// Entities are back-projected on a pixel grid about this wide: every k-th pixel of each
+    /// row and column, k = image width / this (at least 1). The clouds are voxel-downsampled to
+    /// `voxel_size_m` anyway; at 640×480 and 0.7 m a pixel spans about 1.2 mm, so every
+    /// second pixel (2.4 mm) keeps every 5 mm voxel filled at a quarter of the cost.
+    pub sampling_width_px: usize,
 }
 
 impl Default for VideoParsingParams {
@@ -72,7 +77,15 @@ impl Default for VideoParsingParams {
             ignored_entities: vec!["background".into(), "table".into()],
             hand_entities: vec!["gripper".into(), "hand".into()],
             keep_initial_object_contacts: false,
+            sampling_width_px: 320,
         }
+    }
+}
+
+impl VideoParsingParams {
+    /// The back-projection stride for images `width_px` wide.
+    pub fn pixel_stride(&self, width_px: usize) -> usize {
+        (width_px / self.sampling_width_px.max(1)).max(1)
     }
 }
 
@@ -306,7 +319,7 @@ impl VideoParser {
         let mut clouds = Vec::with_capacity(self.entities.len());
         for (mask_id, _) in &self.entities {
             let options = BackProjectionOptions {
-                stride: 1,
+                stride: self.params.pixel_stride(frame.intrinsics.width),
                 mask: Some(InstanceMask {
                     labels: mask,
                     label: *mask_id,

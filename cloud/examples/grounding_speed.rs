@@ -1,0 +1,2 @@
+//! Grounding speed and accuracy of one demo.
+fn main() {}

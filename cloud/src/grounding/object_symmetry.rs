@@ -1,0 +1,424 @@
+//! Rotational symmetry of an object model, found from its surface, and pose errors taken
+//! modulo it: a cup, a plate or a cylinder has no true rotation about its axis, a box none
+//! between its half-turn flips, so a tracker that returns any of those poses is right.
+//!
+//! Candidate axes through the surface centroid (a symmetry fixes it): the object frame's axes
+//! and the principal axes of the surface sample. A rotation is a symmetry when it maps the
+//! surface onto itself: the 95th percentile of the surface distance of the moved samples is
+//! within `max(1 mm, 2.5 % of the largest distance of a sample from the rotation axis)` —
+//! loose enough for the sim's 16-sided prisms that stand in for cylinders (their faces deviate
+//! up to 1.9 % of the radius from the circle), tight enough to see that a 9 cm plate with its
+//! rim on top does not turn over (4 mm off).
+
+use fmimic_shared::geometry::{GeometryError, KdTree3};
+use nalgebra::{Isometry3, Matrix3, Point3, SymmetricEigen, Unit, UnitQuaternion, Vector3};
+
+use super::object_model::ObjectModel;
+
+/// Sample points a symmetry test moves.
+const TEST_POINTS: usize = 500;
+/// Turns (radians) that a continuous symmetry must survive: multiples of 2π/7, which no
+/// discrete order the sim uses (2, 3, 4, 6, 8, 16) contains.
+const CONTINUOUS_TEST_TURNS: [f64; 3] = [
+    2.0 * std::f64::consts::PI / 7.0,
+    4.0 * std::f64::consts::PI / 7.0,
+    6.0 * std::f64::consts::PI / 7.0,
+];
+/// Discrete orders tried about each candidate axis, the highest first.
+const DISCRETE_ORDERS: [u32; 6] = [8, 6, 5, 4, 3, 2];
+/// Most rotations a discrete group may hold (the cube's full group has 24).
+const MAX_GROUP: usize = 60;
+
+/// The symmetries of one object model, in its own frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ObjectSymmetry {
+    /// The point every symmetry fixes (the surface centroid), object frame.
+    pub center_in_object: Point3<f64>,
+    /// Symmetric under every rotation about the centre (a ball).
+    pub spherical: bool,
+    /// Axis of continuous rotational symmetry (a cylinder, a plate, a round cup), object frame.
+    pub axis_in_object: Option<Unit<Vector3<f64>>>,
+    /// Further rotations about the centre that map the surface onto itself, the identity
+    /// first: a box's half turns; for an axial shape, the flip that turns the axis over.
+    pub discrete: Vec<UnitQuaternion<f64>>,
+}
+
+/// A pose error modulo the object's symmetry.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SymmetricPoseError {
+    /// Distance between the estimated origin and the reference's origin moved by the
+    /// symmetry that explains the estimate best, metres.
+    pub translation_m: f64,
+    /// Smallest rotation angle between the estimate and a symmetric copy of the reference.
+    pub rotation_rad: f64,
+}
+
+impl ObjectSymmetry {
+    /// No symmetry: errors are the plain pose differences.
+    pub fn none() -> Self {
+        Self {
+            center_in_object: Point3::origin(),
+            spherical: false,
+            axis_in_object: None,
+            discrete: vec![UnitQuaternion::identity()],
+        }
+    }
+
+    /// True when no rotation but the identity maps the shape onto itself.
+    pub fn is_asymmetric(&self) -> bool {
+        !self.spherical && self.axis_in_object.is_none() && self.discrete.len() <= 1
+    }
+
+    /// Finds the symmetries of `model` from its surface sample.
+    pub fn of(model: &ObjectModel) -> Result<Self, GeometryError> {
+        let cloud = &model.points_in_object;
+        let normals = cloud.normals.as_ref().ok_or(GeometryError::EmptyInput {
+            what: "model normals",
+        })?;
+        let center = cloud.centroid().ok_or(GeometryError::EmptyInput {
+            what: "object model",
+        })?;
+        let tree = KdTree3::new(&cloud.points)?;
+        let step = cloud.points.len().div_ceil(TEST_POINTS).max(1);
+        let tests: Vec<Point3<f64>> = cloud.points.iter().step_by(step).copied().collect();
+        let is_symmetry = |rotation: &UnitQuaternion<f64>| {
+            let Some(axis) = rotation.axis() else {
+                return true;
+            };
+            let radius_m = tests
+                .iter()
+                .map(|p| {
+                    let d = p - center;
+                    (d - axis.into_inner() * axis.dot(&d)).norm()
+                })
+                .fold(0.0, f64::max);
+            let tolerance_m = (0.025 * radius_m).max(0.001);
+            let mut distances: Vec<f64> = tests
+                .iter()
+                .map(|p| {
+                    let q = center + rotation * (p - center);
+                    let nn = tree.nearest(&q);
+                    let plane = normals[nn.index].dot(&(q - cloud.points[nn.index])).abs();
+                    plane.min(nn.distance_sq.sqrt())
+                })
+                .collect();
+            distances.sort_by(f64::total_cmp);
+            let p95 = distances[((distances.len() - 1) as f64 * 0.95).round() as usize];
+            p95 <= tolerance_m
+        };
+        let axes = candidate_axes(&cloud.points, &center);
+        let continuous: Vec<Unit<Vector3<f64>>> = axes
+            .iter()
+            .filter(|a| {
+                CONTINUOUS_TEST_TURNS
+                    .iter()
+                    .all(|&t| is_symmetry(&UnitQuaternion::from_axis_angle(a, t)))
+            })
+            .copied()
+            .collect();
+        let mut symmetry = Self {
+            center_in_object: center,
+            spherical: continuous.len() >= 2,
+            axis_in_object: continuous.first().copied(),
+            discrete: vec![UnitQuaternion::identity()],
+        };
+        if symmetry.spherical {
+            return Ok(symmetry);
+        }
+        if let Some(axis) = symmetry.axis_in_object {
+            // The flip: a half turn about an axis perpendicular to the symmetry axis.
+            let perpendicular = Unit::new_normalize(axis.cross(&least_aligned(&axis)));
+            let flip = UnitQuaternion::from_axis_angle(&perpendicular, std::f64::consts::PI);
+            if is_symmetry(&flip) {
+                symmetry.discrete.push(flip);
+            }
+            return Ok(symmetry);
+        }
+        let mut generators = Vec::new();
+        for axis in &axes {
+            if let Some(order) = DISCRETE_ORDERS.iter().copied().find(|&n| {
+                is_symmetry(&UnitQuaternion::from_axis_angle(
+                    axis,
+                    2.0 * std::f64::consts::PI / f64::from(n),
+                ))
+            }) {
+                generators.push(UnitQuaternion::from_axis_angle(
+                    axis,
+                    2.0 * std::f64::consts::PI / f64::from(order),
+                ));
+            }
+        }
+        symmetry.discrete = closure(&generators);
+        Ok(symmetry)
+    }
+
+    /// The error of `estimate` against `reference` (both `camera_from_object`), modulo the
+    /// symmetry: the reference is replaced by `reference ∘ S` for the symmetry S (a rotation
+    /// about the centre) closest to the estimate.
+    pub fn pose_error(
+        &self,
+        estimate: &Isometry3<f64>,
+        reference: &Isometry3<f64>,
+    ) -> SymmetricPoseError {
+        // estimate = reference ∘ X; X's rotation R_X in the object frame.
+        let r_x = (reference.inverse() * estimate).rotation;
+        let c = self.center_in_object.coords;
+        let error_with = |r_s: UnitQuaternion<f64>| {
+            let origin = reference * Point3::from(c - r_s * c);
+            SymmetricPoseError {
+                translation_m: (estimate.translation.vector - origin.coords).norm(),
+                rotation_rad: r_s.angle_to(&r_x),
+            }
+        };
+        if self.spherical {
+            return error_with(r_x);
+        }
+        self.discrete
+            .iter()
+            .map(|d| match &self.axis_in_object {
+                // S = T_θ ∘ D with T_θ a turn about the axis a. Over θ the smallest angle of
+                // S⁻¹ R_X is the swing W that takes M a back to a (M = R_X D⁻¹): R_S = W R_X.
+                Some(axis) => {
+                    let m_a = r_x * (d.inverse() * axis.into_inner());
+                    let swing = UnitQuaternion::rotation_between(&m_a, axis).unwrap_or_else(|| {
+                        UnitQuaternion::from_axis_angle(
+                            &Unit::new_normalize(axis.cross(&least_aligned(axis))),
+                            std::f64::consts::PI,
+                        )
+                    });
+                    error_with(swing * r_x)
+                }
+                None => error_with(*d),
+            })
+            .min_by(|a, b| a.rotation_rad.total_cmp(&b.rotation_rad))
+            .unwrap_or_else(|| error_with(UnitQuaternion::identity()))
+    }
+}
+
+/// The object frame's axes and the principal axes of the points, without near-duplicates.
+fn candidate_axes(points: &[Point3<f64>], center: &Point3<f64>) -> Vec<Unit<Vector3<f64>>> {
+    let covariance = points.iter().fold(Matrix3::zeros(), |a, p| {
+        let d = p - center;
+        a + d * d.transpose()
+    });
+    let eigen = SymmetricEigen::new(covariance);
+    let mut axes: Vec<Unit<Vector3<f64>>> = Vec::new();
+    let candidates = [Vector3::x(), Vector3::y(), Vector3::z()]
+        .into_iter()
+        .chain((0..3).map(|i| eigen.eigenvectors.column(i).into_owned()));
+    for v in candidates {
+        let Some(a) = Unit::try_new(v, 1e-9) else {
+            continue;
+        };
+        if axes.iter().all(|b| a.dot(b).abs() < 0.999) {
+            axes.push(a);
+        }
+    }
+    axes
+}
+
+/// The coordinate axis least aligned with `v` (never parallel to it).
+fn least_aligned(v: &Vector3<f64>) -> Vector3<f64> {
+    let a = v.abs();
+    if a.x <= a.y && a.x <= a.z {
+        Vector3::x()
+    } else if a.y <= a.z {
+        Vector3::y()
+    } else {
+        Vector3::z()
+    }
+}
+
+/// The group the rotations generate (identity first), at most [`MAX_GROUP`] elements.
+fn closure(generators: &[UnitQuaternion<f64>]) -> Vec<UnitQuaternion<f64>> {
+    let same = |a: &UnitQuaternion<f64>, b: &UnitQuaternion<f64>| a.angle_to(b) < 1e-3;
+    let mut group = vec![UnitQuaternion::identity()];
+    let mut i = 0;
+    while i < group.len() && group.len() < MAX_GROUP {
+        for g in generators {
+            let product = g * group[i];
+            if !group.iter().any(|h| same(h, &product)) {
+                group.push(product);
+            }
+        }
+        i += 1;
+    }
+    group
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+    use crate::ingest::{ObjectDescription, ObjectPiece, PieceShape};
+
+    fn model(pieces: Vec<(PieceShape, Isometry3<f64>)>) -> ObjectModel {
+        ObjectModel::from_description(&ObjectDescription {
+            name: "thing".into(),
+            mask_id: 1,
+            joint: "free".into(),
+            parent: String::new(),
+            pieces: pieces
+                .into_iter()
+                .map(|(shape, object_from_piece)| ObjectPiece {
+                    shape,
+                    object_from_piece,
+                    collides: true,
+                })
+                .collect(),
+        })
+        .unwrap()
+    }
+
+    fn cylinder() -> ObjectModel {
+        model(vec![(
+            PieceShape::Cylinder {
+                radius: 0.04,
+                half_height: 0.05,
+            },
+            Isometry3::translation(0.0, 0.0, 0.05),
+        )])
+    }
+
+    /// A 16-sided prism, as the sim's colliding cylinders are.
+    fn prism() -> ObjectModel {
+        let n = 16;
+        let mut vertices = Vec::new();
+        for z in [-0.01, 0.01] {
+            for k in 0..n {
+                let a = 2.0 * std::f64::consts::PI * k as f64 / n as f64;
+                vertices.push(Point3::new(0.1 * a.cos(), 0.1 * a.sin(), z));
+            }
+        }
+        vertices.push(Point3::new(0.0, 0.0, -0.01));
+        vertices.push(Point3::new(0.0, 0.0, 0.01));
+        let mut faces = Vec::new();
+        for k in 0..n {
+            let j = (k + 1) % n;
+            faces.push([k, j, n + j]);
+            faces.push([k, n + j, n + k]);
+            faces.push([2 * n, j, k]);
+            faces.push([2 * n + 1, n + k, n + j]);
+        }
+        model(vec![(
+            PieceShape::Mesh { vertices, faces },
+            Isometry3::identity(),
+        )])
+    }
+
+    #[test]
+    fn finds_the_symmetries_of_primitives() {
+        let c = ObjectSymmetry::of(&cylinder()).unwrap();
+        let axis = c.axis_in_object.unwrap();
+        assert!(axis.z.abs() > 0.999, "{axis:?}");
+        assert!(!c.spherical);
+        assert_eq!(c.discrete.len(), 2, "a cylinder turns over");
+        assert!((c.center_in_object - Point3::new(0.0, 0.0, 0.05)).norm() < 2e-3);
+
+        let p = ObjectSymmetry::of(&prism()).unwrap();
+        assert!(p.axis_in_object.unwrap().z.abs() > 0.999);
+        assert_eq!(p.discrete.len(), 2, "a flat prism turns over");
+
+        // The sim's plate: the prism with 16 rim blocks on top; it does not turn over.
+        let mut pieces = vec![(
+            PieceShape::Mesh {
+                vertices: prism().mesh.vertices,
+                faces: prism().mesh.triangles,
+            },
+            Isometry3::translation(0.0, 0.0, 0.01),
+        )];
+        for k in 0..16 {
+            let a = 2.0 * std::f64::consts::PI * k as f64 / 16.0;
+            pieces.push((
+                PieceShape::Box {
+                    half_extents: Vector3::new(0.003, 0.018, 0.004),
+                },
+                Isometry3::new(
+                    Vector3::new(0.097 * a.cos(), 0.097 * a.sin(), 0.024),
+                    Vector3::z() * a,
+                ),
+            ));
+        }
+        let plate = ObjectSymmetry::of(&model(pieces)).unwrap();
+        assert!(plate.axis_in_object.unwrap().z.abs() > 0.999, "{plate:?}");
+        assert_eq!(plate.discrete.len(), 1, "{plate:?}");
+
+        let ball = ObjectSymmetry::of(&model(vec![(
+            PieceShape::Sphere { radius: 0.03 },
+            Isometry3::identity(),
+        )]))
+        .unwrap();
+        assert!(ball.spherical);
+
+        let b = ObjectSymmetry::of(&model(vec![(
+            PieceShape::Box {
+                half_extents: Vector3::new(0.02, 0.03, 0.05),
+            },
+            Isometry3::identity(),
+        )]))
+        .unwrap();
+        assert!(b.axis_in_object.is_none());
+        assert_eq!(b.discrete.len(), 4, "identity and three half turns");
+
+        let square = ObjectSymmetry::of(&model(vec![(
+            PieceShape::Box {
+                half_extents: Vector3::new(0.03, 0.03, 0.05),
+            },
+            Isometry3::identity(),
+        )]))
+        .unwrap();
+        assert_eq!(square.discrete.len(), 8, "a square prism: D4");
+    }
+
+    #[test]
+    fn an_l_shape_has_no_symmetry() {
+        let l = model(vec![
+            (
+                PieceShape::Box {
+                    half_extents: Vector3::new(0.06, 0.03, 0.01),
+                },
+                Isometry3::translation(0.0, 0.0, 0.01),
+            ),
+            (
+                PieceShape::Box {
+                    half_extents: Vector3::new(0.01, 0.03, 0.04),
+                },
+                Isometry3::translation(-0.05, 0.0, 0.05),
+            ),
+        ]);
+        assert!(ObjectSymmetry::of(&l).unwrap().is_asymmetric());
+    }
+
+    #[test]
+    fn errors_ignore_turns_about_the_axis_and_keep_the_rest() {
+        let symmetry = ObjectSymmetry::of(&cylinder()).unwrap();
+        let c = symmetry.center_in_object;
+        let reference = Isometry3::new(Vector3::new(0.1, 0.0, 0.6), Vector3::new(0.3, -0.5, 1.0));
+        // About the axis through the centre: the origin (below the centre, on the axis)
+        // does not move; then a 2° tilt and a 1 mm shift on top.
+        let turn = Isometry3::rotation_wrt_point(
+            UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 1.3),
+            c,
+        );
+        let tilt = Isometry3::new(
+            Vector3::new(0.001, 0.0, 0.0),
+            Vector3::x() * 2f64.to_radians(),
+        );
+        let estimate = reference * turn * tilt;
+        let e = symmetry.pose_error(&estimate, &reference);
+        assert!((e.rotation_rad.to_degrees() - 2.0).abs() < 1e-6, "{e:?}");
+        // Only the 1 mm shift is left (the turn about the axis moves no point of it).
+        assert!((e.translation_m - 0.001).abs() < 1e-9, "{e:?}");
+        // Turned over (the flip) as well: still 2°.
+        let flip = Isometry3::rotation_wrt_point(
+            UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI),
+            c,
+        );
+        let e = symmetry.pose_error(&(reference * flip * turn * tilt), &reference);
+        assert!((e.rotation_rad.to_degrees() - 2.0).abs() < 1e-6, "{e:?}");
+        assert!(e.translation_m < 0.0011, "{e:?}");
+        // No symmetry: the plain angle.
+        let e = ObjectSymmetry::none().pose_error(&(reference * turn), &reference);
+        assert!((e.rotation_rad - 1.3).abs() < 1e-9);
+    }
+}
