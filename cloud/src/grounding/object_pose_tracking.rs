@@ -14,6 +14,7 @@ use fmimic_shared::geometry::{
 use nalgebra::{Isometry3, Point3};
 
 use super::object_model::ObjectModel;
+use super::object_symmetry::ObjectSymmetry;
 
 /// Parameters of the tracker; the voxel size follows the object's size unless set.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -117,7 +118,18 @@ pub struct ObjectTracker {
     /// The model's downsampled cloud and FPFH features, computed once.
     model_down: PointCloud,
     model_features: Vec<fmimic_shared::geometry::FpfhFeature>,
+    /// The identity and the half turns about the model's principal axes through its centroid
+    /// (object frame), tried on every global-registration hypothesis.
+    flips: Vec<Isometry3<f64>>,
+    symmetry: ObjectSymmetry,
 }
+
+/// A fine-stage-only track is kept from this fitness up (else coarse to fine).
+const FINE_ONLY_FITNESS: f64 = 0.9;
+/// A detection start whose fitness reaches this ends the search for more.
+const FULL_SUPPORT: f64 = 0.98;
+/// Two starts this close modulo the model's symmetry are the same start, radians.
+const SAME_START_RAD: f64 = 0.05;
 
 fn strided(points: &[Point3<f64>], max: usize) -> Vec<Point3<f64>> {
     let step = points.len().div_ceil(max.max(1)).max(1);
@@ -140,7 +152,11 @@ impl ObjectTracker {
                 max_neighbours: 100,
             },
         )?;
+        let flips = half_turns(&model.points_in_object.points);
+        let symmetry = ObjectSymmetry::of(&model)?;
         Ok(Self {
+            flips,
+            symmetry,
             model,
             target,
             params,
@@ -286,14 +302,19 @@ impl ObjectTracker {
                 Err(GeometryError::NoConsensus { .. }) => break,
                 Err(e) => return Err(e),
             };
-            consider(
-                &mut starts,
-                lost_as_none(self.refine_coarse_to_fine(
-                    &screen,
-                    &global.target_from_source,
-                    screen.len(),
-                ))?,
-            );
+            // A flat or nearly symmetric object matches its turned-over self almost as well
+            // (a plate's top face against its bottom): each hypothesis is also tried turned
+            // half about the model's principal axes, and the view decides.
+            for flip in &self.flips {
+                consider(
+                    &mut starts,
+                    lost_as_none(self.refine_coarse_to_fine(
+                        &screen,
+                        &(flip * global.target_from_source),
+                        screen.len(),
+                    ))?,
+                );
+            }
         }
         // Small or symmetric objects give FPFH little to match: when no hypothesis explains the
         // view well, start ICP from the 24 rotations of the cube group, each also turned about
@@ -310,13 +331,36 @@ impl ObjectTracker {
                 .centroid()
                 .unwrap_or_else(Point3::origin);
             let behind = observed_centroid.coords.normalize() * (self.model.diameter_m / 4.0);
+            // Starts the model's symmetry makes equivalent to one tried are skipped (a ball
+            // needs one, a cylinder one per axis direction); the search stops at a start the
+            // view supports fully.
+            let mut tried: Vec<nalgebra::UnitQuaternion<f64>> = Vec::new();
             for rotation in cube_rotations() {
                 for k in 0..3 {
+                    if best_fitness(&starts) >= FULL_SUPPORT {
+                        break;
+                    }
                     let turn = nalgebra::UnitQuaternion::from_axis_angle(
                         &nalgebra::Vector3::z_axis(),
                         k as f64 * std::f64::consts::FRAC_PI_6,
                     );
                     let camera_from_object_rotation = turn * rotation;
+                    let equivalent = |r: &nalgebra::UnitQuaternion<f64>| {
+                        self.symmetry
+                            .pose_error(
+                                &Isometry3::from_parts(
+                                    Default::default(),
+                                    camera_from_object_rotation,
+                                ),
+                                &Isometry3::from_parts(Default::default(), *r),
+                            )
+                            .rotation_rad
+                            < SAME_START_RAD
+                    };
+                    if tried.iter().any(equivalent) {
+                        continue;
+                    }
+                    tried.push(camera_from_object_rotation);
                     let t = observed_centroid.coords + behind
                         - camera_from_object_rotation * model_centroid.coords;
                     let camera_from_object =
@@ -416,8 +460,18 @@ impl ObjectTracker {
         let d = self.params.tracking_distance_m;
         let n = self.params.tracking_points;
         let passes = |e: &PoseEstimate| e.fitness >= self.params.min_tracking_fitness;
+        // Near the prediction the fine stage alone suffices when nearly every point finds the
+        // model; otherwise coarse to fine.
         let predicted = match self.predicted() {
-            Some(prediction) => self.follow(points_in_camera, &prediction, &[3.0 * d, d], n)?,
+            Some(prediction) => {
+                match self
+                    .follow(points_in_camera, &prediction, &[d], n)?
+                    .filter(|e| e.fitness >= FINE_ONLY_FITNESS)
+                {
+                    Some(e) => Some(e),
+                    None => self.follow(points_in_camera, &prediction, &[3.0 * d, d], n)?,
+                }
+            }
             None => None,
         };
         if let Some(e) = predicted.filter(passes) {
@@ -474,6 +528,29 @@ pub fn track_sequence(
         }
     }
     Ok(out)
+}
+
+/// The identity and the three half turns about the principal axes through the centroid.
+fn half_turns(points: &[Point3<f64>]) -> Vec<Isometry3<f64>> {
+    let mut out = vec![Isometry3::identity()];
+    let Some(c) = fmimic_shared::geometry::centroid(points) else {
+        return out;
+    };
+    let covariance = points.iter().fold(nalgebra::Matrix3::zeros(), |a, p| {
+        let d = p - c;
+        a + d * d.transpose()
+    });
+    let eigen = nalgebra::SymmetricEigen::new(covariance);
+    for i in 0..3 {
+        if let Some(axis) = nalgebra::Unit::try_new(eigen.eigenvectors.column(i).into_owned(), 1e-9)
+        {
+            out.push(Isometry3::rotation_wrt_point(
+                nalgebra::UnitQuaternion::from_axis_angle(&axis, std::f64::consts::PI),
+                c,
+            ));
+        }
+    }
+    out
 }
 
 /// The 24 proper rotations of the cube (the octahedral group).
