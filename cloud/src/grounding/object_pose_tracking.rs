@@ -218,8 +218,12 @@ impl ObjectTracker {
         let params = IcpParams {
             max_correspondence_distance: distance,
             kernel: RobustKernel::Huber { k: distance / 2.0 },
+            // Open3D's relative test, or a step under 0.01 mm and 0.006° (KISS-ICP's test):
+            // a symmetric object's pose creeps about its axis long after it stopped mattering.
             convergence: IcpConvergence {
                 max_iterations: 40,
+                step_translation: 1e-5,
+                step_rotation: 1e-4,
                 ..IcpConvergence::default()
             },
         };
