@@ -14,6 +14,7 @@ use fmimic_shared::geometry::{
 use nalgebra::{Isometry3, Point3};
 
 use super::object_model::ObjectModel;
+use super::object_symmetry::ObjectSymmetry;
 
 /// Parameters of the tracker; the voxel size follows the object's size unless set.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -29,13 +30,19 @@ pub struct TrackerParams {
     pub hypotheses: u64,
     /// Frame-to-frame ICP correspondence distance, metres.
     pub tracking_distance_m: f64,
-    /// Observed points used per ICP step at most (uniformly strided).
+    /// Observed points used per ICP step at most (uniformly strided) in detection refinement.
     pub max_icp_points: usize,
+    /// Observed points per frame-to-frame ICP step at most (uniformly strided): a few
+    /// hundred constrain a rigid pose as well as thousands do, at a fraction of the cost.
+    pub tracking_points: usize,
+    /// Tracking-quality gate: a frame-to-frame estimate is kept when at least this fraction of
+    /// the observed points lies within `tracking_distance_m` of the model.
+    pub min_tracking_fitness: f64,
+    /// When the prediction fails the gate, ICP from the last pose with correspondences this
+    /// far, metres, before a global re-detection.
+    pub recovery_distance_m: f64,
     /// Detection screens every start (RANSAC hypotheses, cube rotations) by ICP on this many
-    /// observed points, then refines the best `refined_starts` on `max_icp_points`. Fewer
-    /// screening points are faster but pick the wrong flip of a plate more often (measured on
-    /// put_fruit_on_plate at 640×480: 300 points gave a 16 mm median error), so the default
-    /// screens on all of them.
+    /// observed points, then refines the best `refined_starts` on `max_icp_points`.
     pub screening_points: usize,
     pub refined_starts: usize,
 }
@@ -50,10 +57,41 @@ impl Default for TrackerParams {
             hypotheses: 6,
             tracking_distance_m: 0.01,
             max_icp_points: 3000,
-            screening_points: 3000,
-            refined_starts: 1,
+            tracking_points: 800,
+            min_tracking_fitness: 0.5,
+            recovery_distance_m: 0.05,
+            screening_points: 600,
+            refined_starts: 3,
         }
     }
+}
+
+impl TrackerParams {
+    /// The tracker as it was before the tracking-quality gate and the subsampling: every
+    /// frame-to-frame step on `max_icp_points`, no recovery before a re-detection, detection
+    /// screened on every point. Kept for the speed benchmark's comparison.
+    pub fn unsampled() -> Self {
+        Self {
+            tracking_points: 3000,
+            recovery_distance_m: 0.0,
+            screening_points: 3000,
+            refined_starts: 1,
+            ..Self::default()
+        }
+    }
+}
+
+/// What the tracker did, frame by frame, so far.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct TrackerStats {
+    /// Frames given to [`ObjectTracker::track`] with enough points.
+    pub frames: usize,
+    /// Frames kept from the constant-velocity prediction.
+    pub predicted: usize,
+    /// Frames kept by the recovery from the last pose.
+    pub recovered: usize,
+    /// Global registrations (the first detection and every re-detection).
+    pub detections: usize,
 }
 
 /// One pose estimate and how well the observation supports it.
@@ -76,12 +114,22 @@ pub struct ObjectTracker {
     last: Option<PoseEstimate>,
     /// The estimate before `last`, for the constant-velocity prediction.
     previous: Option<PoseEstimate>,
-    /// Global registrations run so far (the first detection and every re-detection).
-    detections: usize,
+    stats: TrackerStats,
     /// The model's downsampled cloud and FPFH features, computed once.
     model_down: PointCloud,
     model_features: Vec<fmimic_shared::geometry::FpfhFeature>,
+    /// The identity and the half turns about the model's principal axes through its centroid
+    /// (object frame), tried on every global-registration hypothesis.
+    flips: Vec<Isometry3<f64>>,
+    symmetry: ObjectSymmetry,
 }
+
+/// A fine-stage-only track is kept from this fitness up (else coarse to fine).
+const FINE_ONLY_FITNESS: f64 = 0.9;
+/// A detection start whose fitness reaches this ends the search for more.
+const FULL_SUPPORT: f64 = 0.98;
+/// Two starts this close modulo the model's symmetry are the same start, radians.
+const SAME_START_RAD: f64 = 0.05;
 
 fn strided(points: &[Point3<f64>], max: usize) -> Vec<Point3<f64>> {
     let step = points.len().div_ceil(max.max(1)).max(1);
@@ -104,14 +152,18 @@ impl ObjectTracker {
                 max_neighbours: 100,
             },
         )?;
+        let flips = half_turns(&model.points_in_object.points);
+        let symmetry = ObjectSymmetry::of(&model)?;
         Ok(Self {
+            flips,
+            symmetry,
             model,
             target,
             params,
             voxel_m,
             last: None,
             previous: None,
-            detections: 0,
+            stats: TrackerStats::default(),
             model_down,
             model_features,
         })
@@ -123,7 +175,12 @@ impl ObjectTracker {
 
     /// Global registrations run so far (the first detection and every re-detection).
     pub fn detections(&self) -> usize {
-        self.detections
+        self.stats.detections
+    }
+
+    /// What the tracker did so far.
+    pub fn stats(&self) -> TrackerStats {
+        self.stats
     }
 
     /// The latest estimate.
@@ -151,20 +208,6 @@ impl ObjectTracker {
         }
     }
 
-    fn refine(
-        &self,
-        observed: &[Point3<f64>],
-        object_from_camera: &Isometry3<f64>,
-        distance: f64,
-    ) -> Result<PoseEstimate, GeometryError> {
-        self.refine_on(
-            observed,
-            object_from_camera,
-            distance,
-            self.params.max_icp_points,
-        )
-    }
-
     fn refine_on(
         &self,
         observed: &[Point3<f64>],
@@ -175,8 +218,12 @@ impl ObjectTracker {
         let params = IcpParams {
             max_correspondence_distance: distance,
             kernel: RobustKernel::Huber { k: distance / 2.0 },
+            // Open3D's relative test, or a step under 0.01 mm and 0.006° (KISS-ICP's test):
+            // a symmetric object's pose creeps about its axis long after it stopped mattering.
             convergence: IcpConvergence {
                 max_iterations: 40,
+                step_translation: 1e-5,
+                step_rotation: 1e-4,
                 ..IcpConvergence::default()
             },
         };
@@ -219,7 +266,7 @@ impl ObjectTracker {
                 required: self.params.min_points,
             });
         }
-        self.detections += 1;
+        self.stats.detections += 1;
         let observed = PointCloud::new(points_in_camera.to_vec());
         let (source_down, source_features) = prepare_features(
             &observed,
@@ -259,14 +306,19 @@ impl ObjectTracker {
                 Err(GeometryError::NoConsensus { .. }) => break,
                 Err(e) => return Err(e),
             };
-            consider(
-                &mut starts,
-                lost_as_none(self.refine_coarse_to_fine(
-                    &screen,
-                    &global.target_from_source,
-                    screen.len(),
-                ))?,
-            );
+            // A flat or nearly symmetric object matches its turned-over self almost as well
+            // (a plate's top face against its bottom): each hypothesis is also tried turned
+            // half about the model's principal axes, and the view decides.
+            for flip in &self.flips {
+                consider(
+                    &mut starts,
+                    lost_as_none(self.refine_coarse_to_fine(
+                        &screen,
+                        &(flip * global.target_from_source),
+                        screen.len(),
+                    ))?,
+                );
+            }
         }
         // Small or symmetric objects give FPFH little to match: when no hypothesis explains the
         // view well, start ICP from the 24 rotations of the cube group, each also turned about
@@ -283,13 +335,36 @@ impl ObjectTracker {
                 .centroid()
                 .unwrap_or_else(Point3::origin);
             let behind = observed_centroid.coords.normalize() * (self.model.diameter_m / 4.0);
+            // Starts the model's symmetry makes equivalent to one tried are skipped (a ball
+            // needs one, a cylinder one per axis direction); the search stops at a start the
+            // view supports fully.
+            let mut tried: Vec<nalgebra::UnitQuaternion<f64>> = Vec::new();
             for rotation in cube_rotations() {
                 for k in 0..3 {
+                    if best_fitness(&starts) >= FULL_SUPPORT {
+                        break;
+                    }
                     let turn = nalgebra::UnitQuaternion::from_axis_angle(
                         &nalgebra::Vector3::z_axis(),
                         k as f64 * std::f64::consts::FRAC_PI_6,
                     );
                     let camera_from_object_rotation = turn * rotation;
+                    let equivalent = |r: &nalgebra::UnitQuaternion<f64>| {
+                        self.symmetry
+                            .pose_error(
+                                &Isometry3::from_parts(
+                                    Default::default(),
+                                    camera_from_object_rotation,
+                                ),
+                                &Isometry3::from_parts(Default::default(), *r),
+                            )
+                            .rotation_rad
+                            < SAME_START_RAD
+                    };
+                    if tried.iter().any(equivalent) {
+                        continue;
+                    }
+                    tried.push(camera_from_object_rotation);
                     let t = observed_centroid.coords + behind
                         - camera_from_object_rotation * model_centroid.coords;
                     let camera_from_object =
@@ -349,9 +424,34 @@ impl ObjectTracker {
         Some(renormalized(&p))
     }
 
-    /// The next frame: ICP from the previous pose; re-initialises when tracking was lost.
-    /// Too few points (occlusion), or a frame the object cannot be found in, keeps the previous
-    /// pose and returns `None`; bad input (non-finite points) is an error.
+    /// ICP from `camera_from_object` through the correspondence distances `distances_m` in
+    /// turn, on at most `max_points` observed points; `None` when it loses the object.
+    fn follow(
+        &self,
+        observed: &[Point3<f64>],
+        camera_from_object: &Isometry3<f64>,
+        distances_m: &[f64],
+        max_points: usize,
+    ) -> Result<Option<PoseEstimate>, GeometryError> {
+        let mut pose = *camera_from_object;
+        let mut estimate = None;
+        for &d in distances_m {
+            match lost_as_none(self.refine_on(observed, &pose.inverse(), d, max_points))? {
+                Some(e) => {
+                    pose = e.camera_from_object;
+                    estimate = Some(e);
+                }
+                None => return Ok(None),
+            }
+        }
+        Ok(estimate)
+    }
+
+    /// The next frame: coarse-to-fine ICP from the constant-velocity prediction, kept when it
+    /// passes the tracking-quality gate; else ICP from the last pose with a wide window; a
+    /// global re-detection only when both fail. Too few points (occlusion), or a frame the
+    /// object cannot be found in, keeps the previous pose and returns `None`; bad input
+    /// (non-finite points) is an error.
     pub fn track(
         &mut self,
         points_in_camera: &[Point3<f64>],
@@ -360,37 +460,58 @@ impl ObjectTracker {
             return Ok(None);
         }
         fmimic_shared::geometry::check_points(points_in_camera, "object pose tracking")?;
-        // Coarse-to-fine ICP from the constant-velocity prediction.
+        self.stats.frames += 1;
         let d = self.params.tracking_distance_m;
-        let refined = match self.predicted() {
+        let n = self.params.tracking_points;
+        let passes = |e: &PoseEstimate| e.fitness >= self.params.min_tracking_fitness;
+        // Near the prediction the fine stage alone suffices when nearly every point finds the
+        // model; otherwise coarse to fine.
+        let predicted = match self.predicted() {
             Some(prediction) => {
-                match lost_as_none(self.refine(points_in_camera, &prediction.inverse(), 3.0 * d))? {
-                    Some(coarse) => lost_as_none(self.refine(
-                        points_in_camera,
-                        &coarse.camera_from_object.inverse(),
-                        d,
-                    ))?,
-                    None => None,
+                match self
+                    .follow(points_in_camera, &prediction, &[d], n)?
+                    .filter(|e| e.fitness >= FINE_ONLY_FITNESS)
+                {
+                    Some(e) => Some(e),
+                    None => self.follow(points_in_camera, &prediction, &[3.0 * d, d], n)?,
                 }
             }
             None => None,
         };
+        if let Some(e) = predicted.filter(passes) {
+            self.stats.predicted += 1;
+            self.previous = self.last;
+            self.last = Some(e);
+            return Ok(Some(e));
+        }
+        let recovered = match self.last {
+            Some(last) if self.params.recovery_distance_m > 3.0 * d => self.follow(
+                points_in_camera,
+                &last.camera_from_object,
+                &[self.params.recovery_distance_m, 3.0 * d, d],
+                n,
+            )?,
+            _ => None,
+        };
+        if let Some(e) = recovered.filter(passes) {
+            self.stats.recovered += 1;
+            self.previous = None;
+            self.last = Some(e);
+            return Ok(Some(e));
+        }
         // A weak track is replaced by a fresh detection only when that explains the view better.
         let voxel_m = self.voxel_m;
         let score = |e: &PoseEstimate| e.fitness - e.inlier_rmse_m / voxel_m;
-        let estimate = match refined {
-            Some(e) if e.fitness >= 0.5 => Some(e),
-            weak => match (weak, lost_as_none(self.initialize(points_in_camera))?) {
-                (Some(t), Some(i)) => Some(if score(&i) > score(&t) { i } else { t }),
-                (t, i) => i.or(t),
-            },
+        let weak = match (predicted, recovered) {
+            (Some(p), Some(r)) => Some(if score(&r) > score(&p) { r } else { p }),
+            (p, r) => p.or(r),
+        };
+        let estimate = match (weak, lost_as_none(self.initialize(points_in_camera))?) {
+            (Some(t), Some(i)) => Some(if score(&i) > score(&t) { i } else { t }),
+            (t, i) => i.or(t),
         };
         if let Some(e) = estimate {
-            self.previous = if refined.is_some_and(|r| r.fitness >= 0.5) {
-                self.last
-            } else {
-                None
-            };
+            self.previous = None;
             self.last = Some(e);
         }
         Ok(estimate)
@@ -411,6 +532,29 @@ pub fn track_sequence(
         }
     }
     Ok(out)
+}
+
+/// The identity and the three half turns about the principal axes through the centroid.
+fn half_turns(points: &[Point3<f64>]) -> Vec<Isometry3<f64>> {
+    let mut out = vec![Isometry3::identity()];
+    let Some(c) = fmimic_shared::geometry::centroid(points) else {
+        return out;
+    };
+    let covariance = points.iter().fold(nalgebra::Matrix3::zeros(), |a, p| {
+        let d = p - c;
+        a + d * d.transpose()
+    });
+    let eigen = nalgebra::SymmetricEigen::new(covariance);
+    for i in 0..3 {
+        if let Some(axis) = nalgebra::Unit::try_new(eigen.eigenvectors.column(i).into_owned(), 1e-9)
+        {
+            out.push(Isometry3::rotation_wrt_point(
+                nalgebra::UnitQuaternion::from_axis_angle(&axis, std::f64::consts::PI),
+                c,
+            ));
+        }
+    }
+    out
 }
 
 /// The 24 proper rotations of the cube (the octahedral group).
