@@ -4,6 +4,7 @@
 pub mod bank_cli;
 pub mod demo;
 pub mod env;
+pub mod eval;
 pub mod ground_png;
 pub mod inspect;
 pub mod learn;

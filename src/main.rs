@@ -46,6 +46,9 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Learn skills of sim tasks from 1, 5, … demos and run them on fresh seeds through the
+    /// edge executor: success per task and overall.
+    Eval(fmimic::eval::EvalArgs),
     /// Where fmimic keeps its state and finds its Python environment.
     Info,
     /// Simulation: task suite, demo recording (runs the `fmimic_sim` Python package).
@@ -228,6 +231,7 @@ fn run(cli: Cli) -> Result<ExitCode> {
             fmimic::demo::run(&data_dir, &options, json)?;
             Ok(ExitCode::SUCCESS)
         }
+        Command::Eval(args) => fmimic::eval::cli(&data_dir, args).map(|()| ExitCode::SUCCESS),
         Command::Info => {
             println!("data directory:   {}", data_dir.display());
             println!("cache directory:  {}", env::cache_dir().display());
