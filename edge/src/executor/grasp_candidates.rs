@@ -122,6 +122,8 @@ mod tests {
             release_after: false,
             reproduction_error_m: None,
             program_error: None,
+            open_width_m: None,
+            symmetries: Default::default(),
         }
     }
 
