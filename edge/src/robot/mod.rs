@@ -73,3 +73,6 @@ pub trait Robot: Send {
     /// The task's success predicate (a sim bridge only: ground truth for evaluation).
     fn query_success(&mut self) -> Result<bool, RobotError>;
 }
+
+mod zenoh_robot;
+pub use zenoh_robot::{ZenohRobot, ZenohRobotTimeouts};
