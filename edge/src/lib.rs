@@ -3,4 +3,5 @@
 //! adaptation of a task's skills to a perceived scene as an open-loop plan (`adapter`).
 
 pub mod adapter;
+pub mod agent;
 pub mod robot;

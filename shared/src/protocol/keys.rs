@@ -11,6 +11,10 @@
 //! | `<p>/fleet/<robot>` | edge liveliness token | fleet membership |
 //! | `<p>/fleet/<robot>/reports/<run>` | edge puts | run outcomes |
 //! | `<p>/robot/<robot>/<op>` | robot bridge | commands, state, force, perceived poses |
+//! | `<p>/bank/events/since/<seq>` | cloud queryable | the event log after `seq` (resync) |
+//! | `<p>/cloud/<name>` | cloud liveliness token | a cloud service is up |
+//! | `<p>/cloud/<name>/status` | cloud queryable | fleet members and report counts (JSON) |
+//! | `<p>/edge/<robot>/run` | edge queryable | `RunRequest` → `RunReply` |
 
 use crate::validate::{self, ValidationError};
 
@@ -137,6 +141,63 @@ impl Keys {
 
     pub fn robot(&self, robot: &str, op: &str) -> Result<String, ValidationError> {
         self.key(&[("", "robot"), ("robot", robot), ("op", op)])
+    }
+
+    /// The event log after `seq`: `<p>/bank/events/since/<seq>`.
+    pub fn bank_events_since(&self, after_seq: u64) -> String {
+        format!("{}/bank/events/since/{after_seq}", self.prefix)
+    }
+
+    pub fn bank_events_since_all(&self) -> String {
+        format!("{}/bank/events/since/*", self.prefix)
+    }
+
+    /// Parses `<p>/bank/events/since/<seq>` back into `seq`.
+    pub fn parse_bank_events_since(&self, key: &str) -> Option<u64> {
+        key.strip_prefix(&self.prefix)?
+            .strip_prefix("/bank/events/since/")?
+            .parse()
+            .ok()
+    }
+
+    /// Parses `<p>/bank/plans/<plan>` back into the plan id.
+    pub fn parse_bank_plan(&self, key: &str) -> Option<String> {
+        let plan_id = key
+            .strip_prefix(&self.prefix)?
+            .strip_prefix("/bank/plans/")?;
+        validate::name("plan_id", plan_id).ok()?;
+        Some(plan_id.to_owned())
+    }
+
+    /// Parses `<p>/learn/<job>` back into the job id.
+    pub fn parse_learn_job(&self, key: &str) -> Option<String> {
+        let job_id = key.strip_prefix(&self.prefix)?.strip_prefix("/learn/")?;
+        validate::name("job_id", job_id).ok()?;
+        Some(job_id.to_owned())
+    }
+
+    pub fn learn_all(&self) -> String {
+        format!("{}/learn/*", self.prefix)
+    }
+
+    /// The liveliness token of a cloud service.
+    pub fn cloud(&self, name: &str) -> Result<String, ValidationError> {
+        self.key(&[("", "cloud"), ("cloud", name)])
+    }
+
+    /// Every cloud service's token: `<p>/cloud/*`.
+    pub fn cloud_all(&self) -> String {
+        format!("{}/cloud/*", self.prefix)
+    }
+
+    /// A cloud service's status queryable.
+    pub fn cloud_status(&self, name: &str) -> Result<String, ValidationError> {
+        self.key(&[("", "cloud"), ("cloud", name), ("", "status")])
+    }
+
+    /// The run queryable of a robot's edge agent.
+    pub fn edge_run(&self, robot: &str) -> Result<String, ValidationError> {
+        self.key(&[("", "edge"), ("robot", robot), ("", "run")])
     }
 
     /// Parses `<p>/bank/skills/<skill>/<version>` back into its parts.

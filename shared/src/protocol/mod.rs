@@ -15,6 +15,7 @@ pub use keys::{DEFAULT_PREFIX, Keys};
 pub use messages::bank::{
     BankEvent, BankEventKind, RankedSkill, RetrievalRequest, RetrievalResponse,
 };
+pub use messages::fleet::{ReportAck, RunReply, RunRequest, RunResult, SimScene};
 pub use messages::learn::{DemoSource, JobState, LearnChunk, LearnProgress, LearnRequest};
 pub use messages::robot::{
     ErrorCode, GripperState, Observation, ObservedObject, RemoteError, RobotCommand, RobotReply,
