@@ -5,3 +5,4 @@ pub mod grounding;
 pub mod ingest;
 pub mod learner;
 pub mod reasoner;
+pub mod service;

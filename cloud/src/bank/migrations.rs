@@ -117,6 +117,36 @@ CREATE TABLE skill_embeddings (
 ) STRICT;
 "#;
 
+/// v3: run reports collected from the fleet, one row per run (a report delivered twice is
+/// stored once), and the skills each run used, for per-skill fleet statistics.
+const V3: &str = r#"
+CREATE TABLE fleet_reports (
+    run_id           TEXT PRIMARY KEY,
+    robot            TEXT NOT NULL,
+    task_text        TEXT NOT NULL,
+    started_unix_ms  INTEGER NOT NULL,
+    received_unix_ms INTEGER NOT NULL,
+    duration_s       REAL NOT NULL,
+    success          INTEGER NOT NULL CHECK (success IN (0, 1)),
+    body             BLOB NOT NULL             -- CBOR RunReport
+) STRICT;
+CREATE INDEX fleet_reports_by_robot ON fleet_reports (robot, started_unix_ms);
+
+CREATE TABLE fleet_report_skills (
+    run_id        TEXT NOT NULL REFERENCES fleet_reports (run_id),
+    position      INTEGER NOT NULL,
+    skill_id      TEXT NOT NULL,
+    skill_version INTEGER NOT NULL,
+    success       INTEGER NOT NULL CHECK (success IN (0, 1)),
+    corrections   INTEGER NOT NULL,
+    PRIMARY KEY (run_id, position)
+) STRICT;
+CREATE INDEX fleet_report_skills_by_skill ON fleet_report_skills (skill_id, skill_version);
+
+CREATE TRIGGER fleet_reports_immutable BEFORE UPDATE ON fleet_reports
+BEGIN SELECT RAISE(ABORT, 'run reports are immutable'); END;
+"#;
+
 pub const MIGRATIONS: &[Migration] = &[
     Migration {
         version: 1,
@@ -127,6 +157,11 @@ pub const MIGRATIONS: &[Migration] = &[
         version: 2,
         name: "text embeddings",
         sql: V2,
+    },
+    Migration {
+        version: 3,
+        name: "fleet run reports",
+        sql: V3,
     },
 ];
 

@@ -11,6 +11,7 @@ mod error;
 mod export;
 mod lifecycle;
 pub mod migrations;
+mod reports;
 mod retrieval;
 mod rows;
 mod store;
@@ -20,6 +21,7 @@ pub use check::CheckReport;
 pub use error::BankError;
 pub use export::{BUNDLE_FORMAT, BUNDLE_VERSION, ExportSummary, ImportSummary};
 pub use lifecycle::transition_allowed;
+pub use reports::{ReportStored, ReportTotals, SkillFleetStats};
 pub use retrieval::{BM25_MODEL, TASK_TEXT_WEIGHT};
 pub use store::{Bank, SkillFilter};
 

@@ -749,12 +749,12 @@ fn a_v1_bank_migrates() {
             .collect::<Result<_, _>>()
             .unwrap()
     };
-    assert_eq!(applied, [1, 2]);
+    assert_eq!(applied, (1..=migrations::latest()).collect::<Vec<_>>());
     let user_version: u32 = bank
         .conn
         .query_row("PRAGMA user_version", [], |r| r.get(0))
         .unwrap();
-    assert_eq!(user_version, 2);
+    assert_eq!(user_version, migrations::latest());
     // Opening again applies nothing; a bank from a newer build is refused.
     drop(bank);
     let bank = Bank::open(&path).unwrap();
