@@ -4,6 +4,8 @@
 pub mod bank_cli;
 pub mod demo;
 pub mod env;
+pub mod fleet_bench;
+pub mod fleet_cli;
 pub mod ground_png;
 pub mod inspect;
 pub mod learn;

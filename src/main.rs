@@ -121,6 +121,20 @@ enum Command {
         #[command(subcommand)]
         command: fmimic::program_cli::ProgramCommand,
     },
+    /// Fleet services: `serve cloud` (the bank on Zenoh), `serve edge --robot R` (a robot's agent).
+    Serve {
+        #[command(subcommand)]
+        command: fmimic::fleet_cli::ServeCommand,
+    },
+    /// A Zenoh router for a fleet deployment (infra/zenoh/router.json5).
+    Router(fmimic::fleet_cli::RouterArgs),
+    /// Run an instruction on a robot through its edge agent.
+    Run(fmimic::fleet_cli::RunArgs),
+    /// The fleet from the operator's side: publish a skill version, a cloud's status.
+    Fleet {
+        #[command(subcommand)]
+        command: fmimic::fleet_cli::FleetCommand,
+    },
     /// The isolated skill-program sandbox (reads a request on stdin; used internally).
     #[command(name = "program-sandbox", hide = true)]
     ProgramSandbox,
@@ -226,6 +240,14 @@ fn run(cli: Cli) -> Result<ExitCode> {
         Command::Msg { command } => msg(command),
         Command::Program { command } => fmimic::program_cli::program(command),
         Command::ProgramSandbox => fmimic::program_cli::sandbox(),
+        Command::Serve { command } => {
+            fmimic::fleet_cli::serve(&data_dir, command).map(|()| ExitCode::SUCCESS)
+        }
+        Command::Router(args) => fmimic::fleet_cli::router(args).map(|()| ExitCode::SUCCESS),
+        Command::Run(args) => fmimic::fleet_cli::run(args).map(|()| ExitCode::SUCCESS),
+        Command::Fleet { command } => {
+            fmimic::fleet_cli::fleet(&data_dir, command).map(|()| ExitCode::SUCCESS)
+        }
         Command::Learn {
             demos,
             task,

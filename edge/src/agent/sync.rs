@@ -8,6 +8,7 @@ use std::time::Duration;
 use fmimic_shared::model::{Plan, Skill};
 use fmimic_shared::protocol::{BankEvent, BankEventKind, Keys, Message, decode};
 use zenoh::Wait;
+use zenoh::query::ConsolidationMode;
 
 use super::{AgentError, SkillCache, error::zenoh_err};
 
@@ -32,7 +33,12 @@ pub(crate) fn query_all<M: Message>(
     payload: Option<Vec<u8>>,
     timeout: Duration,
 ) -> Result<Vec<M>, AgentError> {
-    let mut get = session.get(key).timeout(timeout);
+    // No consolidation: the event log's replies share one key, and Zenoh's default would keep
+    // only the last of them.
+    let mut get = session
+        .get(key)
+        .consolidation(ConsolidationMode::None)
+        .timeout(timeout);
     if let Some(p) = payload {
         get = get.payload(p);
     }
