@@ -29,23 +29,31 @@ struct Cli {
 
 #[derive(Subcommand, Debug)]
 enum Command {
-    /// The main job: record sim demos, ingest them, track every object, score against ground truth.
+    /// The main job, end to end in this process: record sim demos, learn them, validate and
+    /// publish the skills, sync them to an edge agent over Zenoh, run the tasks on a sim robot.
     Demo {
-        /// Tasks to record (comma-separated).
+        /// Tasks (comma-separated).
         #[arg(long, value_delimiter = ',', default_values_t = fmimic::demo::DEFAULT_TASKS.iter().map(|s| s.to_string()))]
         tasks: Vec<String>,
-        #[arg(long, default_value_t = 0)]
+        /// Demos learned from per task.
+        #[arg(long, default_value_t = 1)]
+        demos: usize,
+        /// Validation episodes per task before publishing.
+        #[arg(long, default_value_t = 3)]
+        validation_episodes: u32,
+        /// Runs per task on the fleet.
+        #[arg(long, default_value_t = 3)]
+        episodes: u32,
+        /// First seed of the runs.
+        #[arg(long, default_value_t = 1000)]
         seed: u64,
-        #[arg(long, default_value_t = 320)]
-        width: u32,
-        #[arg(long, default_value_t = 240)]
-        height: u32,
-        #[arg(long, default_value_t = 10.0)]
-        fps: f64,
-        /// Print JSON instead of tables.
+        /// Print the report as JSON.
         #[arg(long)]
         json: bool,
     },
+    /// Validate candidate skill versions on CPU MuJoCo through the edge executor; publish those
+    /// that pass.
+    Validate(fmimic::validate::ValidateArgs),
     /// Learn skills of sim tasks from 1, 5, … demos and run them on fresh seeds through the
     /// edge executor: success per task and overall.
     Eval(fmimic::eval::EvalArgs),
@@ -99,6 +107,9 @@ enum Command {
         /// Print the summary as JSON.
         #[arg(long)]
         json: bool,
+        /// Do not store the plan and the skills in the bank (default: stored as candidates).
+        #[arg(long)]
+        no_bank: bool,
     },
     /// Skills: adapt to a scene.
     Skill {
@@ -126,6 +137,20 @@ enum Command {
     Program {
         #[command(subcommand)]
         command: fmimic::program_cli::ProgramCommand,
+    },
+    /// Fleet services: `serve cloud` (the bank on Zenoh), `serve edge --robot R` (a robot's agent).
+    Serve {
+        #[command(subcommand)]
+        command: fmimic::fleet_cli::ServeCommand,
+    },
+    /// A Zenoh router for a fleet deployment (infra/zenoh/router.json5).
+    Router(fmimic::fleet_cli::RouterArgs),
+    /// Run an instruction on a robot through its edge agent.
+    Run(fmimic::fleet_cli::RunArgs),
+    /// The fleet from the operator's side: publish a skill version, a cloud's status.
+    Fleet {
+        #[command(subcommand)]
+        command: fmimic::fleet_cli::FleetCommand,
     },
     /// The isolated skill-program sandbox (reads a request on stdin; used internally).
     #[command(name = "program-sandbox", hide = true)]
@@ -215,21 +240,30 @@ fn run(cli: Cli) -> Result<ExitCode> {
     match cli.command {
         Command::Demo {
             tasks,
+            demos,
+            validation_episodes,
+            episodes,
             seed,
-            width,
-            height,
-            fps,
             json,
         } => {
             let options = fmimic::demo::DemoOptions {
                 tasks,
-                seed,
-                width,
-                height,
-                fps,
+                demos,
+                validation_episodes,
+                episodes,
+                first_seed: seed,
+                ..fmimic::demo::DemoOptions::default()
             };
-            fmimic::demo::run(&data_dir, &options, json)?;
+            let report = fmimic::demo::run(&data_dir, &options, &mut |line| eprintln!("  {line}"))?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&report)?);
+            } else {
+                fmimic::demo::print_table(&report);
+            }
             Ok(ExitCode::SUCCESS)
+        }
+        Command::Validate(args) => {
+            fmimic::validate::cli(&data_dir, args).map(|()| ExitCode::SUCCESS)
         }
         Command::Eval(args) => fmimic::eval::cli(&data_dir, args).map(|()| ExitCode::SUCCESS),
         Command::Info => {
@@ -265,11 +299,20 @@ fn run(cli: Cli) -> Result<ExitCode> {
         Command::Msg { command } => msg(command),
         Command::Program { command } => fmimic::program_cli::program(command),
         Command::ProgramSandbox => fmimic::program_cli::sandbox(),
+        Command::Serve { command } => {
+            fmimic::fleet_cli::serve(&data_dir, command).map(|()| ExitCode::SUCCESS)
+        }
+        Command::Router(args) => fmimic::fleet_cli::router(args).map(|()| ExitCode::SUCCESS),
+        Command::Run(args) => fmimic::fleet_cli::run(args).map(|()| ExitCode::SUCCESS),
+        Command::Fleet { command } => {
+            fmimic::fleet_cli::fleet(&data_dir, command).map(|()| ExitCode::SUCCESS)
+        }
         Command::Learn {
             demos,
             task,
             out,
             json,
+            no_bank,
         } => {
             let reasoner = fmimic_cloud::reasoner::OfflineReasoner::default();
             let (learned, summary) =
@@ -286,10 +329,33 @@ fn run(cli: Cli) -> Result<ExitCode> {
                 std::fs::write(&out, serde_json::to_string_pretty(&file)?)
                     .with_context(|| format!("writing {}", out.display()))?;
             }
+            let stored = if no_bank {
+                Vec::new()
+            } else {
+                let mut bank = fmimic::bank_cli::open_bank(
+                    &data_dir,
+                    Some(fmimic::text_model::TextModel::Auto),
+                )?;
+                bank.insert_learned(&learned, fmimic::now_unix_ms())?
+            };
             if json {
-                println!("{}", serde_json::to_string_pretty(&summary)?);
+                let mut value = serde_json::to_value(&summary)?;
+                value["stored"] = serde_json::json!(
+                    stored
+                        .iter()
+                        .map(|s| serde_json::json!({
+                            "skill_id": s.skill_id,
+                            "version": s.version,
+                            "status": s.status,
+                        }))
+                        .collect::<Vec<_>>()
+                );
+                println!("{}", serde_json::to_string_pretty(&value)?);
             } else {
                 fmimic::learn::print_summary(&summary);
+                for s in &stored {
+                    println!("bank: {}@{} ({:?})", s.skill_id, s.version, s.status);
+                }
             }
             Ok(ExitCode::SUCCESS)
         }
