@@ -87,8 +87,6 @@ fn pick_up_cup_runs_on_new_seeds() {
 }
 
 #[test]
-#[ignore = "regressed when the learner's measured finger opening was merged: the feasibility check \
-            finds the fingers hitting the table on the button approach (docs/RESULTS.md, fmimic eval)"]
 fn press_button_runs_on_new_seeds() {
     let ok = run_seeds("press_button", "press the button", 1000..1003);
     assert!(ok.iter().filter(|s| **s).count() >= 2, "{ok:?}");

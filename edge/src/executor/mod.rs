@@ -12,6 +12,7 @@ mod failure_correction;
 mod feasibility;
 mod grasp_candidates;
 mod high_level_plan;
+mod pose_variants;
 mod retrieval;
 mod run;
 mod run_log;
@@ -25,8 +26,9 @@ pub use execute::{
 };
 pub use failure_correction::{Failure, Recovery, back_off, correct};
 pub use feasibility::{Feasibility, FeasibilityParams, feasibility, rank};
-pub use grasp_candidates::{GraspCandidate, grasp_candidates};
+pub use grasp_candidates::{GraspCandidate, GraspPad, grasp_candidates, padded_region};
 pub use high_level_plan::{HighLevelPlan, detections, high_level_plan};
+pub use pose_variants::{SceneVariant, apply_to_observation, half_turns, scene_variants};
 pub use retrieval::{RetrievalParams, Retrieved, retrieve_skill, shape_similarity, text_scores};
 pub use run::{ExecutorParams, RunInputs, RunResult, run_task, scene_from_observation};
 pub use run_log::{RunLog, TOPICS, Topic};

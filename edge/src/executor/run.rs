@@ -27,8 +27,9 @@ use super::execute::{
 };
 use super::failure_correction::{Failure, Recovery, back_off, correct};
 use super::feasibility::{FeasibilityParams, feasibility, rank};
-use super::grasp_candidates::grasp_candidates;
+use super::grasp_candidates::{GraspPad, grasp_candidates};
 use super::high_level_plan::high_level_plan;
+use super::pose_variants::{apply_to_observation, scene_variants};
 use super::retrieval::{RetrievalParams, Retrieved, retrieve_skill};
 use super::run_log::{RunLog, Topic};
 use super::trajectory_candidates::{shifted, trajectory_candidates, with_fixed_grasp};
@@ -41,6 +42,11 @@ pub struct ExecutorParams {
     pub retrieval: RetrievalParams,
     /// Grasp candidates sampled per grasp subtask.
     pub grasp_candidates: usize,
+    /// The least extent grasp regions are sampled over (a one-demo region is a single pose).
+    pub grasp_pad: GraspPad,
+    /// Scenes with symmetric objects half-turned tried when no candidate on the perceived
+    /// poses is feasible (`pose_variants.rs`); 0: never.
+    pub max_pose_variants: usize,
     /// Seeds the grasp sampling.
     pub seed: u64,
     /// Corrections per subtask (paper: 2).
@@ -55,6 +61,8 @@ impl Default for ExecutorParams {
         Self {
             retrieval: RetrievalParams::default(),
             grasp_candidates: 8,
+            grasp_pad: GraspPad::default(),
+            max_pose_variants: 64,
             seed: 0,
             max_corrections: 2,
             adapt: AdaptParams::default(),
@@ -193,6 +201,9 @@ struct Run<'a> {
     log: RunLog,
     timings: &'a RefCell<BTreeMap<String, f64>>,
     reports: Vec<SubtaskReport>,
+    /// object_from_variant of the objects seen in a half-turned frame (`pose_variants.rs`),
+    /// applied to every observation once chosen.
+    variants: BTreeMap<String, Isometry3<f64>>,
 }
 
 /// Runs `inputs.instruction` on `robot`.
@@ -227,6 +238,7 @@ pub fn run_task(
         log: RunLog::new(metadata),
         timings: &timings,
         reports: Vec::new(),
+        variants: BTreeMap::new(),
     };
     let outcome = match run.run() {
         Ok(()) => RunOutcome::Success,
@@ -266,11 +278,12 @@ impl Run<'_> {
     }
 
     fn observe(&mut self, subtask: &str) -> Result<Observation, ExecutorError> {
-        let o = self.robot.observe().map_err(Self::robot_err(subtask))?;
+        let mut o = self.robot.observe().map_err(Self::robot_err(subtask))?;
         self.log.put(
             Topic::Observations,
             &serde_json::json!({ "subtask": subtask, "observe": &o }),
         );
+        apply_to_observation(&mut o, &self.variants);
         Ok(o)
     }
 
@@ -384,7 +397,7 @@ impl Run<'_> {
                 o.world_from_object = h.world_from_object_at_grasp;
             }
             // Adapt: grasp candidates and trajectory candidates.
-            let (candidates, following) = {
+            let (mut candidates, following, grasps) = {
                 let _t = timed(self.timings, "adapt");
                 let mut following = Vec::new();
                 if content.phase == Phase::Grasp {
@@ -404,7 +417,12 @@ impl Run<'_> {
                     self.params.seed ^ (i as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15),
                 );
                 let grasps = if content.phase == Phase::Grasp {
-                    grasp_candidates(content, self.params.grasp_candidates, &mut rng)
+                    grasp_candidates(
+                        content,
+                        self.params.grasp_candidates,
+                        &self.params.grasp_pad,
+                        &mut rng,
+                    )
                 } else {
                     Vec::new()
                 };
@@ -418,7 +436,7 @@ impl Run<'_> {
                     &self.params.adapt,
                 );
                 match r {
-                    Ok(c) => (c, following),
+                    Ok(c) => (c, following, grasps),
                     Err(e) => {
                         failed(self, e.to_string(), corrections[i]);
                         return Err(e);
@@ -428,7 +446,6 @@ impl Run<'_> {
             // Feasibility: rank, take the best not tried yet.
             let (pick, steps) = {
                 let _t = timed(self.timings, "feasibility");
-                let shapes = scene_shapes(&scene, self.params.feasibility.table_z_m);
                 let mut excluded = BTreeSet::new();
                 for s in std::iter::once(&current).chain(&following) {
                     excluded.insert(s.1.master.name.clone());
@@ -439,20 +456,57 @@ impl Run<'_> {
                 }
                 let mut fp = self.params.feasibility;
                 fp.initial_width_m = observation.gripper.width_m;
-                let feas: Vec<_> = candidates
+                let score = |scene: &[SceneObject], candidates: &[_]| -> Vec<_> {
+                    let shapes = scene_shapes(scene, fp.table_z_m);
+                    candidates
+                        .iter()
+                        .map(|c: &super::TrajectoryCandidate| {
+                            let all: Vec<RobotStep> =
+                                c.steps.iter().chain(&c.lookahead).cloned().collect();
+                            feasibility(
+                                &observation.gripper.world_from_gripper,
+                                &all,
+                                &shapes,
+                                &excluded,
+                                &fp,
+                            )
+                        })
+                        .collect()
+                };
+                let mut feas = score(&scene, &candidates);
+                // Which scene each candidate was planned on: 0 the perceived one, k > 0 the
+                // (k−1)-th half-turned variant.
+                let mut on_variant = vec![0usize; candidates.len()];
+                let mut variants = Vec::new();
+                if !feas
                     .iter()
-                    .map(|c| {
-                        let all: Vec<RobotStep> =
-                            c.steps.iter().chain(&c.lookahead).cloned().collect();
-                        feasibility(
-                            &observation.gripper.world_from_gripper,
-                            &all,
-                            &shapes,
-                            &excluded,
-                            &fp,
-                        )
-                    })
-                    .collect();
+                    .any(|f| f.fraction >= 1.0 && !f.hard_violation())
+                {
+                    // The objects this subtask and its look-ahead touch, not yet fixed.
+                    let objects: Vec<String> = excluded
+                        .iter()
+                        .filter(|o| !self.variants.contains_key(*o))
+                        .cloned()
+                        .collect();
+                    for v in scene_variants(&scene, &objects, self.params.max_pose_variants) {
+                        // A variant the adapter cannot plan on is no candidate.
+                        let Ok(c) = trajectory_candidates(
+                            subtask,
+                            &done,
+                            &current,
+                            &following,
+                            &v.scene,
+                            &grasps,
+                            &self.params.adapt,
+                        ) else {
+                            continue;
+                        };
+                        feas.extend(score(&v.scene, &c));
+                        variants.push(v);
+                        on_variant.extend(std::iter::repeat_n(variants.len(), c.len()));
+                        candidates.extend(c);
+                    }
+                }
                 let order = rank(&feas);
                 let pick = order
                     .iter()
@@ -489,6 +543,16 @@ impl Run<'_> {
                     return Err(e);
                 }
                 tried[i].push(pick);
+                if on_variant[pick] > 0 {
+                    let v = variants.swap_remove(on_variant[pick] - 1);
+                    self.log.put(
+                        Topic::Events,
+                        &serde_json::json!({ "subtask": subtask,
+                            "half_turned": v.object_from_variant.keys().collect::<Vec<_>>() }),
+                    );
+                    self.variants.extend(v.object_from_variant);
+                    scene = v.scene;
+                }
                 let steps = match offset.take() {
                     Some(o) => shifted(&candidates[pick].steps, o),
                     None => candidates[pick].steps.clone(),
@@ -511,6 +575,10 @@ impl Run<'_> {
                         speeds.1,
                         &mut s.log,
                     )
+                    .map(|mut o| {
+                        apply_to_observation(&mut o, &s.variants);
+                        o
+                    })
                     .map_err(Self::robot_err(subtask))
                 };
                 match content.phase {

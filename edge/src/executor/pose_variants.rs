@@ -1,0 +1,158 @@
+//! Equivalent poses of symmetric objects. A box-, cylinder- or peg-shaped object looks the
+//! same turned half about an axis of its bounding box (through the box's centre), so a pose
+//! estimate may land on either: the learner may have stored a skill in the turned frame while
+//! the robot perceives the other (a button learned upside down approaches it from under the
+//! table). The executor keeps the perceived pose first and, only when no candidate on it is
+//! feasible, also tries the object's half-turned poses (paper "Skill Adapter": the candidate
+//! with the highest feasibility fraction is executed); the one chosen holds for the rest of
+//! the run so that later subtasks and the monitor see the object in the same frame.
+
+use std::collections::BTreeMap;
+
+use nalgebra::{Isometry3, UnitQuaternion, Vector3};
+
+use fmimic_shared::model::ObjectProperties;
+
+use crate::adapter::SceneObject;
+use crate::robot::Observation;
+
+/// object_from_variant for each half-turn about the bounding box's x, y and z axes through its
+/// centre: `object_from_bbox · R_axis(π) · bbox_from_object`.
+pub fn half_turns(properties: &ObjectProperties) -> [Isometry3<f64>; 3] {
+    let b = properties.object_from_bbox;
+    [Vector3::x_axis(), Vector3::y_axis(), Vector3::z_axis()].map(|axis| {
+        let turn = Isometry3::from_parts(
+            nalgebra::Translation3::identity(),
+            UnitQuaternion::from_axis_angle(&axis, std::f64::consts::PI),
+        );
+        b * turn * b.inverse()
+    })
+}
+
+/// The perceived poses re-expressed in the chosen variant frames:
+/// `world_from_variant = world_from_object · object_from_variant`.
+pub fn apply_to_observation(
+    observation: &mut Observation,
+    object_from_variant: &BTreeMap<String, Isometry3<f64>>,
+) {
+    for o in &mut observation.objects {
+        if let Some(v) = object_from_variant.get(&o.name) {
+            o.world_from_object *= v;
+        }
+    }
+}
+
+/// A scene with some objects turned into a variant frame.
+#[derive(Debug, Clone)]
+pub struct SceneVariant {
+    /// object_from_variant of the objects turned here.
+    pub object_from_variant: BTreeMap<String, Isometry3<f64>>,
+    pub scene: Vec<SceneObject>,
+}
+
+/// Every combination of {as perceived, three half-turns} over `objects` (those of the scene
+/// with properties, not already fixed), the unturned scene excluded; at most `max` variants.
+pub fn scene_variants(scene: &[SceneObject], objects: &[String], max: usize) -> Vec<SceneVariant> {
+    let turnable: Vec<(&str, [Isometry3<f64>; 3])> = objects
+        .iter()
+        .filter_map(|name| {
+            scene
+                .iter()
+                .find(|o| &o.name == name)
+                .and_then(|o| o.properties.as_ref())
+                .map(|p| (name.as_str(), half_turns(p)))
+        })
+        .collect();
+    let mut out = Vec::new();
+    let combinations = 4usize.saturating_pow(turnable.len() as u32);
+    for code in 1..combinations {
+        if out.len() >= max {
+            break;
+        }
+        let mut object_from_variant = BTreeMap::new();
+        let mut c = code;
+        for (name, turns) in &turnable {
+            let k = c % 4;
+            c /= 4;
+            if k > 0 {
+                object_from_variant.insert((*name).to_owned(), turns[k - 1]);
+            }
+        }
+        let scene = scene
+            .iter()
+            .map(|o| {
+                let mut o = o.clone();
+                if let Some(v) = object_from_variant.get(&o.name) {
+                    o.world_from_object *= v;
+                }
+                o
+            })
+            .collect();
+        out.push(SceneVariant {
+            object_from_variant,
+            scene,
+        });
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used, clippy::expect_used)]
+    use super::*;
+
+    fn props(size: [f64; 3], bbox_z: f64) -> ObjectProperties {
+        ObjectProperties {
+            name: "button".into(),
+            category: "button".into(),
+            bbox_size_m: size,
+            object_from_bbox: Isometry3::translation(0.0, 0.0, bbox_z),
+            mesh: None,
+        }
+    }
+
+    #[test]
+    fn a_half_turn_maps_the_box_onto_itself_and_flips_two_axes() {
+        // A 4 × 4 × 2 cm cap whose origin is its bottom face's centre (box centre 1 cm up).
+        let p = props([0.04, 0.04, 0.02], 0.01);
+        let [about_x, about_y, about_z] = half_turns(&p);
+        // The turned frame's origin is the top face's centre, its z points down.
+        assert!((about_x.translation.vector - Vector3::new(0.0, 0.0, 0.02)).norm() < 1e-12);
+        assert!((about_x.rotation * Vector3::z() + Vector3::z()).norm() < 1e-12);
+        assert!((about_y.rotation * Vector3::z() + Vector3::z()).norm() < 1e-12);
+        assert!((about_z.rotation * Vector3::z() - Vector3::z()).norm() < 1e-12);
+        // The box centre stays put under every turn.
+        let centre = p.object_from_bbox.translation.vector;
+        for t in [about_x, about_y, about_z] {
+            assert!((t.transform_point(&centre.into()).coords - centre).norm() < 1e-12);
+            // Applying it twice is the identity.
+            let twice = t * t;
+            assert!(twice.translation.vector.norm() < 1e-12 && twice.rotation.angle() < 1e-9);
+        }
+    }
+
+    #[test]
+    fn variants_cover_every_combination_except_the_perceived_scene() {
+        let object = |name: &str, with: bool| SceneObject {
+            name: name.into(),
+            world_from_object: Isometry3::translation(0.1, 0.0, 0.0),
+            properties: with.then(|| props([0.04, 0.04, 0.02], 0.01)),
+        };
+        let scene = vec![object("a", true), object("b", true), object("c", false)];
+        let names = ["a".to_owned(), "b".to_owned(), "c".to_owned()];
+        let v = scene_variants(&scene, &names, 100);
+        // c has no properties: 4 × 4 − 1 combinations of a and b.
+        assert_eq!(v.len(), 15);
+        assert!(v.iter().all(|s| !s.object_from_variant.is_empty()));
+        assert!(v.iter().all(|s| !s.object_from_variant.contains_key("c")));
+        assert_eq!(scene_variants(&scene, &names, 4).len(), 4);
+        // The turned object's pose is world_from_object · object_from_variant.
+        let first = &v[0];
+        let turn = first.object_from_variant["a"];
+        let a = first.scene.iter().find(|o| o.name == "a").unwrap();
+        let expected = Isometry3::translation(0.1, 0.0, 0.0) * turn;
+        assert!(
+            (a.world_from_object.translation.vector - expected.translation.vector).norm() < 1e-12
+        );
+    }
+}
