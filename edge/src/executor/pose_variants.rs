@@ -132,6 +132,54 @@ mod tests {
     }
 
     #[test]
+    fn a_button_grasp_learned_upside_down_is_refused_and_its_half_turn_is_feasible() {
+        use super::super::collision_shapes::scene_shapes;
+        use super::super::feasibility::{FeasibilityParams, feasibility};
+        use crate::adapter::RobotStep;
+        use std::collections::BTreeSet;
+        // The press_button cap (origin at its bottom, 3 cm above the table) as perceived; the
+        // grasp learned in its half-turned frame: 2.9 cm "below" the origin, TCP z along the
+        // object's z (up here), approached from 7.8 cm back along the TCP's z.
+        let p = props([0.04, 0.04, 0.02], 0.01);
+        let world_from_button = Isometry3::translation(0.1, 0.0, 0.03);
+        let button_from_gripper = Isometry3::translation(0.0, 0.0, -0.029);
+        let steps = |world_from_object: Isometry3<f64>| {
+            let grasp = world_from_object * button_from_gripper;
+            vec![
+                RobotStep::MoveTo {
+                    world_from_gripper: grasp * Isometry3::translation(0.0, 0.0, -0.078),
+                    label: "approach".into(),
+                },
+                RobotStep::MoveTo {
+                    world_from_gripper: grasp,
+                    label: "grasp".into(),
+                },
+            ]
+        };
+        let start = Isometry3::from_parts(
+            nalgebra::Translation3::new(0.0, 0.0, 0.32),
+            UnitQuaternion::from_euler_angles(std::f64::consts::PI, 0.0, 0.0),
+        );
+        let shapes = scene_shapes(&[], Some(0.0));
+        let params = FeasibilityParams::default();
+        let none = BTreeSet::new();
+        let as_perceived = feasibility(&start, &steps(world_from_button), &shapes, &none, &params);
+        // It truly goes through the table: refused.
+        assert!(as_perceived.collisions > 0, "{as_perceived:?}");
+        assert!(as_perceived.hard_violation(), "{as_perceived:?}");
+        // Turned half about the cap's x axis, the same grasp comes from above and is free.
+        let turned = world_from_button * half_turns(&p)[0];
+        let f = feasibility(&start, &steps(turned), &shapes, &none, &params);
+        assert_eq!(f.fraction, 1.0, "{f:?}");
+        let tcp = turned * button_from_gripper;
+        assert!((tcp.translation.z - 0.079).abs() < 1e-9, "{tcp}");
+        assert!(
+            (tcp.rotation * Vector3::z() + Vector3::z()).norm() < 1e-9,
+            "points down"
+        );
+    }
+
+    #[test]
     fn variants_cover_every_combination_except_the_perceived_scene() {
         let object = |name: &str, with: bool| SceneObject {
             name: name.into(),
