@@ -33,13 +33,15 @@ use crate::validate::{ValidationOptions, record_validation, run_validation, vali
 
 pub use crate::tracking_report::{ObjectReport, track_objects};
 
-/// Tasks the demo runs by default: placing, stacking, an articulated drawer, lifting, a lid.
+/// Tasks the demo runs by default: placing, stacking, an articulated drawer, lifting, a lid,
+/// a button.
 pub const DEFAULT_TASKS: &[&str] = &[
     "put_fruit_on_plate",
     "stack_block",
     "open_drawer",
     "pick_up_cup",
     "take_lid_off_saucepan",
+    "press_button",
 ];
 
 #[derive(Debug, Clone)]
@@ -62,8 +64,8 @@ impl Default for DemoOptions {
         Self {
             tasks: DEFAULT_TASKS.iter().map(|s| (*s).to_owned()).collect(),
             demos: 1,
-            validation_episodes: 3,
-            episodes: 3,
+            validation_episodes: 5,
+            episodes: 5,
             first_seed: 1000,
             noise_mm: 5.0,
             noise_deg: 2.0,
@@ -357,15 +359,15 @@ pub fn print_table(report: &DemoReport) {
         println!("Mean wall time per step of the edge's run path (s):");
         print!("{:<22}", "task");
         for s in &steps {
-            print!(" {:>10}", s);
+            print!(" {:>11}", s);
         }
         println!();
         for r in report.tasks.iter().filter(|r| !r.runs.is_empty()) {
             print!("{:<22}", r.task);
             for s in &steps {
                 match r.step_timings_s.get(*s) {
-                    Some(v) => print!(" {v:>10.2}"),
-                    None => print!(" {:>10}", "-"),
+                    Some(v) => print!(" {v:>11.2}"),
+                    None => print!(" {:>11}", "-"),
                 }
             }
             println!();

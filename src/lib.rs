@@ -15,6 +15,7 @@ pub mod program_cli;
 pub mod reasoner_cli;
 pub mod run_local;
 pub mod sim;
+pub mod skill_show;
 pub mod text_model;
 pub mod tracking_report;
 pub mod validate;

@@ -39,10 +39,10 @@ enum Command {
         #[arg(long, default_value_t = 1)]
         demos: usize,
         /// Validation episodes per task before publishing.
-        #[arg(long, default_value_t = 3)]
+        #[arg(long, default_value_t = 5)]
         validation_episodes: u32,
         /// Runs per task on the fleet.
-        #[arg(long, default_value_t = 3)]
+        #[arg(long, default_value_t = 5)]
         episodes: u32,
         /// First seed of the runs.
         #[arg(long, default_value_t = 1000)]
@@ -172,6 +172,9 @@ enum SkillCommand {
     },
     /// Run an instruction with the edge executor on a sim robot (bridge on stdio, no Zenoh).
     Run(SkillRunArgs),
+    /// A skill version from the bank; `--png` draws its interaction view I_V (objects,
+    /// keypoint frames T_n, waypoint paths).
+    Show(fmimic::skill_show::ShowArgs),
 }
 
 /// `fmimic skill run` arguments (the executor on a sim robot over stdio).
@@ -389,6 +392,9 @@ fn run(cli: Cli) -> Result<ExitCode> {
             }
             Ok(ExitCode::SUCCESS)
         }
+        Command::Skill {
+            command: SkillCommand::Show(a),
+        } => fmimic::skill_show::cli(&data_dir, a).map(|()| ExitCode::SUCCESS),
         Command::Skill {
             command: SkillCommand::Run(a),
         } => {
