@@ -10,6 +10,7 @@ pub mod fleet_cli;
 pub mod ground_png;
 pub mod inspect;
 pub mod learn;
+pub mod learn_bench;
 pub mod local_fleet;
 pub mod program_cli;
 pub mod reasoner_cli;

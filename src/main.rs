@@ -51,6 +51,11 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Benchmarks of the pipeline's steps (`docs/BENCHMARKS.md`).
+    Bench {
+        #[command(subcommand)]
+        command: BenchCommand,
+    },
     /// Validate candidate skill versions on CPU MuJoCo through the edge executor; publish those
     /// that pass.
     Validate(fmimic::validate::ValidateArgs),
@@ -155,6 +160,12 @@ enum Command {
     /// The isolated skill-program sandbox (reads a request on stdin; used internally).
     #[command(name = "program-sandbox", hide = true)]
     ProgramSandbox,
+}
+
+#[derive(Subcommand, Debug)]
+enum BenchCommand {
+    /// The skill learner on one grounded demo per task (offline reasoner), against the paper.
+    Learn(fmimic::learn_bench::LearnBenchArgs),
 }
 
 #[derive(Subcommand, Debug)]
@@ -265,6 +276,9 @@ fn run(cli: Cli) -> Result<ExitCode> {
             }
             Ok(ExitCode::SUCCESS)
         }
+        Command::Bench {
+            command: BenchCommand::Learn(args),
+        } => fmimic::learn_bench::cli(&data_dir, args).map(|()| ExitCode::SUCCESS),
         Command::Validate(args) => {
             fmimic::validate::cli(&data_dir, args).map(|()| ExitCode::SUCCESS)
         }

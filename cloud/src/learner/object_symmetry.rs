@@ -14,23 +14,41 @@ const TEST_ANGLES_RAD: [f64; 3] = [0.35, 0.87, 1.92];
 const SYMMETRY_TOLERANCE_M: f64 = 0.0005;
 const SYMMETRY_QUANTILE: f64 = 0.95;
 
-/// The `SYMMETRY_QUANTILE` of the distances of `points` turned by `rotation` about `centre` to
-/// the nearest model point: a part that does not map onto the model (a drawer's handle) shows in
-/// the high quantiles though the bulk of the model maps onto itself.
-fn rotated_distance(
+/// Whether `points` turned by `rotation` about `centre` lie on the model: the
+/// `SYMMETRY_QUANTILE` of their distances to the nearest model point is within `bound`. A part
+/// that does not map onto the model (a drawer's handle) shows in the high quantiles though the
+/// bulk of the model maps onto itself. The test stops as soon as more than the quantile's share
+/// of points is farther than `bound` (most turns of an asymmetric model fail within a few
+/// dozen points), which decides exactly as sorting all distances would.
+fn maps_onto_model(
     tree: &KdTree3,
     points: &[Point3<f64>],
     centre: &Point3<f64>,
     rotation: &UnitQuaternion<f64>,
-) -> f64 {
+    bound: f64,
+) -> bool {
+    if points.is_empty() {
+        return false;
+    }
     let about = Translation3::from(centre.coords)
         * Isometry3::from_parts(Translation3::identity(), *rotation)
         * Translation3::from(-centre.coords);
-    let mut d: Vec<f64> = points
-        .iter()
-        .map(|p| tree.nearest(&(about * p)).distance_sq.sqrt())
-        .collect();
-    quantile(&mut d)
+    // The quantile is the sorted distance at index k = ⌊(n − 1)·q⌋: it is within `bound` iff at
+    // most n − 1 − k distances exceed it.
+    let n = points.len();
+    let k = ((n - 1) as f64 * SYMMETRY_QUANTILE) as usize;
+    let allowed_far = n - 1 - k;
+    let bound_sq = bound * bound;
+    let mut far = 0;
+    for p in points {
+        if tree.nearest(&(about * p)).distance_sq > bound_sq {
+            far += 1;
+            if far > allowed_far {
+                return false;
+            }
+        }
+    }
+    true
 }
 
 fn quantile(d: &mut [f64]) -> f64 {
@@ -56,13 +74,13 @@ pub fn model_symmetry(model: &PointCloud) -> Option<Symmetry> {
     let symmetric_about = |axis: Vector3<f64>| {
         TEST_ANGLES_RAD.iter().all(|a| {
             let r = UnitQuaternion::from_scaled_axis(axis * *a);
-            rotated_distance(&tree, points, &centre, &r) <= bound
+            maps_onto_model(&tree, points, &centre, &r, bound)
         })
     };
     if !symmetric_about(Vector3::z()) {
         // A finite symmetry: which of the 23 turns mapping the axes onto the axes keep the model.
         let rotations_xyzw: Vec<[f64; 4]> = axis_turns()
-            .filter(|r| rotated_distance(&tree, points, &centre, r) <= bound)
+            .filter(|r| maps_onto_model(&tree, points, &centre, r, bound))
             .map(|r| {
                 let c = r.quaternion().coords;
                 [c.x, c.y, c.z, c.w]
