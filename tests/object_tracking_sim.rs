@@ -23,14 +23,13 @@ fn record(task: &str, out: &std::path::Path) {
 }
 
 #[test]
-#[ignore = "regressed by the grounding speed-up merge: the pick_up_cup cup's origin is 90 mm off \
-            (ADD-S 2.5 mm), likely a turned-over detection hypothesis; to fix first"]
 fn rigid_objects_are_tracked_within_tolerance() {
     for task in ["pick_up_cup", "stack_block"] {
         let path =
             std::env::temp_dir().join(format!("fmimic-track-{}-{task}.mcap", std::process::id()));
         record(task, &path);
         let (frames, objects) = track_objects(&path, task).unwrap();
+        eprintln!("{objects:?}");
         assert!(frames > 10);
         assert!(!objects.is_empty(), "{task}: no movable object");
         for o in &objects {
@@ -44,6 +43,15 @@ fn rigid_objects_are_tracked_within_tolerance() {
             );
             assert!(o.first_frame_add_s_mm <= 3.0, "{o:?}");
             assert!(o.add_s_mm_median <= 2.0 && o.add_s_mm_p95 <= 5.0, "{o:?}");
+            // The origin itself, not only the surface (regression: the cup turned over about its
+            // middle fitted its walls with 2.5 mm ADD-S and its origin 90 mm off; then 4.5 mm
+            // off, its walls on the inner faces of the model's walls). Measured: cup
+            // 0.2 / 1.0 mm median / p95, block 0.2 / 8.9 mm (the carried block is lost between
+            // 5 Hz frames and re-detected 9 mm off for two frames).
+            assert!(
+                o.translation_mm_median <= 3.0 && o.translation_mm_p95 <= 10.0,
+                "{o:?}"
+            );
         }
         std::fs::remove_file(&path).ok();
     }

@@ -16,6 +16,7 @@ pub mod subtask_recognition;
 pub mod task_recognition;
 pub mod track_drawing;
 pub mod video_parsing;
+pub mod view_consistency;
 
 pub use evaluation::{GroundingEvaluation, evaluate};
 pub use ground::{

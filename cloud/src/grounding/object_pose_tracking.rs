@@ -15,6 +15,7 @@ use nalgebra::{Isometry3, Point3};
 
 use super::object_model::ObjectModel;
 use super::object_symmetry::ObjectSymmetry;
+use super::view_consistency::{ViewConsistency, back_facing_fraction};
 
 /// Parameters of the tracker; the voxel size follows the object's size unless set.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -45,6 +46,9 @@ pub struct TrackerParams {
     /// observed points, then refines the best `refined_starts` on `max_icp_points`.
     pub screening_points: usize,
     pub refined_starts: usize,
+    /// Tracking-quality gate: at most this fraction of the observed points may lie on model
+    /// faces turned away from the camera.
+    pub max_back_facing: f64,
 }
 
 impl Default for TrackerParams {
@@ -62,6 +66,7 @@ impl Default for TrackerParams {
             recovery_distance_m: 0.05,
             screening_points: 600,
             refined_starts: 3,
+            max_back_facing: 0.2,
         }
     }
 }
@@ -128,6 +133,10 @@ pub struct ObjectTracker {
 const FINE_ONLY_FITNESS: f64 = 0.9;
 /// A detection start whose fitness reaches this ends the search for more.
 const FULL_SUPPORT: f64 = 0.98;
+/// Observed points the tracking gate's back-face test looks at.
+const VIEW_SAMPLE_POINTS: usize = 300;
+/// Smallest depth margin of the free-space check, metres.
+const VIEW_MARGIN_MIN_M: f64 = 0.008;
 /// Two starts this close modulo the model's symmetry are the same start, radians.
 const SAME_START_RAD: f64 = 0.05;
 
@@ -178,6 +187,34 @@ impl ObjectTracker {
         self.stats.detections
     }
 
+    /// The free-space check of a view: rays binned at two voxels, a depth margin of two voxels
+    /// (at least 8 mm, above the sensor's depth noise).
+    fn view_of(&self, points_in_camera: &[Point3<f64>]) -> Option<ViewConsistency> {
+        ViewConsistency::new(
+            points_in_camera,
+            2.0 * self.voxel_m,
+            (2.0 * self.voxel_m).max(VIEW_MARGIN_MIN_M),
+        )
+    }
+
+    /// How well an estimate explains the view: its fitness, less its inlier RMSE in voxels,
+    /// less the fraction of the observed points it would hide from the camera, less the
+    /// fraction it puts on faces turned away from the camera.
+    fn score(&self, view: Option<&ViewConsistency>, e: &PoseEstimate) -> f64 {
+        let hidden = view.map_or(0.0, |v| {
+            v.violation(&self.model_down.points, &e.camera_from_object)
+        });
+        let back_facing = view.map_or(0.0, |v| {
+            back_facing_fraction(
+                v.sample(),
+                &self.target,
+                &e.camera_from_object,
+                self.voxel_m,
+            )
+        });
+        e.fitness - e.inlier_rmse_m / self.voxel_m - hidden - back_facing
+    }
+
     /// What the tracker did so far.
     pub fn stats(&self) -> TrackerStats {
         self.stats
@@ -215,6 +252,23 @@ impl ObjectTracker {
         distance: f64,
         max_points: usize,
     ) -> Result<PoseEstimate, GeometryError> {
+        self.refine_against(
+            &self.target,
+            observed,
+            object_from_camera,
+            distance,
+            max_points,
+        )
+    }
+
+    fn refine_against(
+        &self,
+        target: &RegistrationTarget,
+        observed: &[Point3<f64>],
+        object_from_camera: &Isometry3<f64>,
+        distance: f64,
+        max_points: usize,
+    ) -> Result<PoseEstimate, GeometryError> {
         let params = IcpParams {
             max_correspondence_distance: distance,
             kernel: RobustKernel::Huber { k: distance / 2.0 },
@@ -228,7 +282,7 @@ impl ObjectTracker {
             },
         };
         let source = strided(observed, max_points);
-        let r = icp_point_to_plane(&source, &self.target, object_from_camera, &params)?;
+        let r = icp_point_to_plane(&source, target, object_from_camera, &params)?;
         Ok(PoseEstimate {
             camera_from_object: renormalized(&r.target_from_source.inverse()),
             fitness: r.fitness,
@@ -251,6 +305,75 @@ impl ObjectTracker {
             0.5 * self.voxel_m,
             max_points,
         )
+    }
+
+    /// The model samples whose outward normals face the camera with the object at
+    /// `camera_from_object`: the only surface the camera can see.
+    fn facing_camera(
+        &self,
+        camera_from_object: &Isometry3<f64>,
+    ) -> Result<Option<RegistrationTarget>, GeometryError> {
+        let cloud = &self.model.points_in_object;
+        let Some(normals) = cloud.normals.as_ref() else {
+            return Ok(None);
+        };
+        let camera_in_object = camera_from_object.inverse() * Point3::origin();
+        let (points, normals): (Vec<_>, Vec<_>) = cloud
+            .points
+            .iter()
+            .zip(normals)
+            .filter(|(p, n)| n.dot(&(camera_in_object - *p)) > 0.0)
+            .map(|(p, n)| (*p, *n))
+            .unzip();
+        if points.len() < self.params.min_points {
+            return Ok(None);
+        }
+        let mut visible = PointCloud::new(points);
+        visible.normals = Some(normals);
+        RegistrationTarget::new(visible).map(Some)
+    }
+
+    /// Coarse-to-fine ICP against the faces turned toward the camera only, culled again at the
+    /// coarse result. Against the whole surface an observed wall may settle on the inner face
+    /// of the model's wall a thickness away (a cup 4 mm off, every point fitted); the culled
+    /// surface has no such face.
+    fn refine_visible(
+        &self,
+        observed: &[Point3<f64>],
+        camera_from_object: &Isometry3<f64>,
+        max_points: usize,
+    ) -> Result<PoseEstimate, GeometryError> {
+        let Some(target) = self.facing_camera(camera_from_object)? else {
+            return self.refine_coarse_to_fine(observed, &camera_from_object.inverse(), max_points);
+        };
+        let coarse = self.refine_against(
+            &target,
+            observed,
+            &camera_from_object.inverse(),
+            1.5 * self.voxel_m,
+            max_points,
+        )?;
+        let Some(target) = self.facing_camera(&coarse.camera_from_object)? else {
+            return Ok(coarse);
+        };
+        let fine = self.refine_against(
+            &target,
+            observed,
+            &coarse.camera_from_object.inverse(),
+            0.5 * self.voxel_m,
+            max_points,
+        )?;
+        // Fitness and RMSE against the whole surface, comparable with every other estimate.
+        self.refine_on(
+            observed,
+            &fine.camera_from_object.inverse(),
+            0.5 * self.voxel_m,
+            max_points,
+        )
+        .map(|whole| PoseEstimate {
+            camera_from_object: fine.camera_from_object,
+            ..whole
+        })
     }
 
     /// First detection: global registration, then ICP. The camera looks down +z from the origin
@@ -277,20 +400,21 @@ impl ObjectTracker {
         // hypotheses, each refined, and the one the observation supports best wins. Every start
         // is screened on a few observed points; the best few are refined on all of them.
         let screen = strided(points_in_camera, self.params.screening_points);
-        let mut starts: Vec<PoseEstimate> = Vec::new();
-        let voxel_m = self.voxel_m;
-        let score = |e: &PoseEstimate| e.fitness - e.inlier_rmse_m / voxel_m;
-        let consider = |starts: &mut Vec<PoseEstimate>, candidate: Option<PoseEstimate>| {
+        // Each start with its score: fit to the model, less the share of the view it would
+        // hide (a cup turned over fits its walls as well as the upright one).
+        let view = self.view_of(points_in_camera);
+        let mut starts: Vec<(PoseEstimate, f64)> = Vec::new();
+        let consider = |starts: &mut Vec<(PoseEstimate, f64)>, candidate: Option<PoseEstimate>| {
             if let Some(c) = candidate {
-                starts.push(c);
+                starts.push((c, self.score(view.as_ref(), &c)));
             }
         };
         // The fitness of the best-scoring start.
-        let best_fitness = |starts: &Vec<PoseEstimate>| {
+        let best_fitness = |starts: &Vec<(PoseEstimate, f64)>| {
             starts
                 .iter()
-                .max_by(|a, b| score(a).total_cmp(&score(b)))
-                .map_or(0.0, |e| e.fitness)
+                .max_by(|a, b| a.1.total_cmp(&b.1))
+                .map_or(0.0, |e| e.0.fitness)
         };
         for seed in 0..self.params.hypotheses.max(1) {
             let mut global_params = self.register_params(NormalOrientation::Unoriented).global;
@@ -380,29 +504,23 @@ impl ObjectTracker {
                 }
             }
         }
-        starts.sort_by(|a, b| score(b).total_cmp(&score(a)));
-        // Screened on every point ICP would use: the best start is final as it is.
-        let screened_on_all =
-            screen.len() >= strided(points_in_camera, self.params.max_icp_points).len();
-        let mut best: Option<PoseEstimate> =
-            screened_on_all.then(|| starts.first().copied()).flatten();
-        for start in starts.iter().take(if screened_on_all {
-            0
-        } else {
-            self.params.refined_starts.max(1)
-        }) {
-            let refined = lost_as_none(self.refine_coarse_to_fine(
+        starts.sort_by(|a, b| b.1.total_cmp(&a.1));
+        // The best few starts are refined on every point against the faces the camera can see.
+        let mut best: Option<(PoseEstimate, f64)> = starts.first().copied();
+        for (start, _) in starts.iter().take(self.params.refined_starts.max(1)) {
+            let refined = lost_as_none(self.refine_visible(
                 points_in_camera,
-                &start.camera_from_object.inverse(),
+                &start.camera_from_object,
                 self.params.max_icp_points,
             ))?;
-            if let Some(r) = refined
-                && best.as_ref().is_none_or(|b| score(&r) > score(b))
-            {
-                best = Some(r);
+            if let Some(r) = refined {
+                let r_score = self.score(view.as_ref(), &r);
+                if best.as_ref().is_none_or(|b| r_score > b.1) {
+                    best = Some((r, r_score));
+                }
             }
         }
-        let estimate = best.ok_or(GeometryError::NoConsensus {
+        let (estimate, _) = best.ok_or(GeometryError::NoConsensus {
             what: "object pose initialisation",
             best: 0,
             required: 1,
@@ -463,7 +581,14 @@ impl ObjectTracker {
         self.stats.frames += 1;
         let d = self.params.tracking_distance_m;
         let n = self.params.tracking_points;
-        let passes = |e: &PoseEstimate| e.fitness >= self.params.min_tracking_fitness;
+        // The gate: enough of the view on the model, and on faces the camera can see (a box
+        // slid by its own width fits its far face as well as the near one).
+        let sample = strided(points_in_camera, VIEW_SAMPLE_POINTS);
+        let passes = |e: &PoseEstimate| {
+            e.fitness >= self.params.min_tracking_fitness
+                && back_facing_fraction(&sample, &self.target, &e.camera_from_object, d)
+                    <= self.params.max_back_facing
+        };
         // Near the prediction the fine stage alone suffices when nearly every point finds the
         // model; otherwise coarse to fine.
         let predicted = match self.predicted() {
@@ -500,15 +625,20 @@ impl ObjectTracker {
             return Ok(Some(e));
         }
         // A weak track is replaced by a fresh detection only when that explains the view better.
-        let voxel_m = self.voxel_m;
-        let score = |e: &PoseEstimate| e.fitness - e.inlier_rmse_m / voxel_m;
+        let view = self.view_of(points_in_camera);
+        let score = |e: &PoseEstimate| self.score(view.as_ref(), e);
         let weak = match (predicted, recovered) {
             (Some(p), Some(r)) => Some(if score(&r) > score(&p) { r } else { p }),
             (p, r) => p.or(r),
         };
+        let weak = weak.map(|w| (w, score(&w)));
         let estimate = match (weak, lost_as_none(self.initialize(points_in_camera))?) {
-            (Some(t), Some(i)) => Some(if score(&i) > score(&t) { i } else { t }),
-            (t, i) => i.or(t),
+            (Some((t, t_score)), Some(i)) => Some(if self.score(view.as_ref(), &i) > t_score {
+                i
+            } else {
+                t
+            }),
+            (t, i) => i.or(t.map(|(t, _)| t)),
         };
         if let Some(e) = estimate {
             self.previous = None;
