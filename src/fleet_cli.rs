@@ -195,6 +195,28 @@ pub enum FleetCommand {
         #[command(subcommand)]
         command: crate::fleet_bench::BenchCommand,
     },
+    /// A learn job on a running cloud service: the demos by path, or sent in chunks over the
+    /// bus with `--upload`; prints the job's progress and the skills it stored.
+    Learn {
+        #[command(flatten)]
+        bus: BusArgs,
+        #[arg(required = true)]
+        demos: Vec<PathBuf>,
+        /// The task instruction T_t (default: the recordings' own).
+        #[arg(long)]
+        task: Option<String>,
+        /// Send the demo files in chunks (else the cloud reads them by path).
+        #[arg(long)]
+        upload: bool,
+        /// Chunk size for `--upload`, bytes (at most 4 MiB).
+        #[arg(long, default_value_t = fmimic_shared::protocol::MAX_CHUNK_BYTES)]
+        chunk_bytes: usize,
+        /// The job's id (default: `learn-<unix ms>`).
+        #[arg(long)]
+        job: Option<String>,
+        #[arg(long, default_value_t = 600.0)]
+        timeout_s: f64,
+    },
     /// A running cloud service's status (JSON): members, report totals, per-skill statistics.
     Status {
         #[command(flatten)]
@@ -239,7 +261,9 @@ fn park_forever() -> ! {
 }
 
 /// Learn jobs through the same path as `fmimic learn`, with the offline reasoner.
-struct DemoLearner;
+/// Learns through `fmimic learn`'s path (grounding, learner, offline reasoner).
+#[derive(Debug)]
+pub struct DemoLearner;
 
 impl Learner for DemoLearner {
     fn learn(&self, demos: &[PathBuf], task_text: Option<&str>) -> Result<LearnedTask, String> {
@@ -268,6 +292,7 @@ pub fn serve(data_dir: &Path, command: ServeCommand) -> Result<()> {
                 } else {
                     PublishPolicy::Candidate
                 },
+                upload_dir: data_dir.join("uploads"),
                 ..CloudOptions::default()
             };
             let _service = CloudService::start(session, bank, options)?;
@@ -419,6 +444,48 @@ pub fn fleet(data_dir: &Path, command: FleetCommand) -> Result<()> {
             Ok(())
         }
         FleetCommand::Bench { command } => crate::fleet_bench::bench(command),
+        FleetCommand::Learn {
+            bus,
+            demos,
+            task,
+            upload,
+            chunk_bytes,
+            job,
+            timeout_s,
+        } => {
+            let keys = Keys::new(&bus.prefix)?;
+            let session = open_session(&bus, "edge")?;
+            let job = job.unwrap_or_else(|| format!("learn-{}", crate::now_unix_ms()));
+            let transport = if upload {
+                crate::learn_job::DemoTransport::Upload { chunk_bytes }
+            } else {
+                crate::learn_job::DemoTransport::Path
+            };
+            let last = crate::learn_job::submit(
+                &session,
+                &keys,
+                &job,
+                &demos,
+                task.as_deref(),
+                transport,
+                Duration::from_secs_f64(timeout_s.max(1.0)),
+                &mut |p| eprintln!("  {} {} {:.0}%", p.job_id, p.stage, p.fraction * 100.0),
+            )?;
+            match last.state {
+                fmimic_shared::protocol::JobState::Done { skill_ids } => {
+                    for id in skill_ids {
+                        println!("{id}");
+                    }
+                    Ok(())
+                }
+                fmimic_shared::protocol::JobState::Failed { error } => {
+                    bail!("learn job {job} failed: {error}")
+                }
+                fmimic_shared::protocol::JobState::Running => {
+                    bail!("learn job {job} still running at the timeout")
+                }
+            }
+        }
         FleetCommand::Status { bus, name } => {
             let keys = Keys::new(&bus.prefix)?;
             let session = open_session(&bus, "edge")?;

@@ -11,6 +11,7 @@ pub mod ground_png;
 pub mod inspect;
 pub mod learn;
 pub mod learn_bench;
+pub mod learn_job;
 pub mod local_fleet;
 pub mod program_cli;
 pub mod reasoner_cli;

@@ -10,12 +10,15 @@ use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 
 use fmimic_shared::model::{Skill, SkillStatus, ValidationSummary};
-use fmimic_shared::protocol::{DemoSource, JobState, LearnProgress, LearnRequest, decode, encode};
+use fmimic_shared::protocol::{
+    DemoSource, JobState, LearnChunk, LearnProgress, LearnRequest, decode, encode,
+};
 use fmimic_shared::validate::SCHEMA_VERSION;
 use zenoh::Wait;
 use zenoh::query::Query;
 
 use super::bank_queryables::{refuse, reply, serve_queryable};
+use super::learn_upload::{ChunkOutcome, Upload, Uploads};
 use super::{ServiceError, Shared, now_unix_ms};
 use crate::bank::{Bank, BankError};
 use crate::learner::LearnedTask;
@@ -112,22 +115,21 @@ fn store(shared: &Shared, learned: &LearnedTask) -> Result<Vec<String>, BankErro
     Ok(ids)
 }
 
-fn run_job(shared: &Shared, jobs: &Jobs, learner: &dyn Learner, request: LearnRequest) {
-    let job_id = request.job_id.clone();
-    let paths: Vec<PathBuf> = request
-        .demos
-        .iter()
-        .filter_map(|d| match d {
-            DemoSource::Path { path } => Some(PathBuf::from(path)),
-            DemoSource::Chunked { .. } => None,
-        })
-        .collect();
+/// Grounds and learns the job's demos (paths the cloud reads) and stores what was learned.
+fn run_job(
+    shared: &Shared,
+    jobs: &Jobs,
+    learner: &dyn Learner,
+    job_id: String,
+    task_text: Option<String>,
+    paths: Vec<PathBuf>,
+) {
     set_progress(
         shared,
         jobs,
         progress(&job_id, "grounding_and_learning", 0.05, JobState::Running),
     );
-    let state = match learner.learn(&paths, request.task_text.as_deref()) {
+    let state = match learner.learn(&paths, task_text.as_deref()) {
         Err(error) => JobState::Failed {
             error: truncate(error),
         },
@@ -160,17 +162,133 @@ fn truncate(mut s: String) -> String {
     s
 }
 
-pub(crate) fn spawn(shared: &Arc<Shared>) -> Result<JoinHandle<()>, ServiceError> {
+/// The queryables of learn jobs (`<p>/learn/<job>`) and of their demo chunks
+/// (`<p>/learn/<job>/chunk`).
+pub(crate) fn spawn(shared: &Arc<Shared>) -> Result<Vec<JoinHandle<()>>, ServiceError> {
     let jobs = Jobs::default();
-    serve_queryable(
+    let uploads = Uploads::default();
+    let (j, u) = (Arc::clone(&jobs), Arc::clone(&uploads));
+    let learn = serve_queryable(
         shared,
         "learn",
         shared.keys.learn_all(),
-        move |shared, query| serve_learn(shared, &jobs, query),
-    )
+        move |shared, query| serve_learn(shared, &j, &u, query),
+    )?;
+    let chunks = serve_queryable(
+        shared,
+        "learn-chunks",
+        shared.keys.learn_chunks_all(),
+        move |shared, query| serve_chunk(shared, &jobs, &uploads, query),
+    )?;
+    Ok(vec![learn, chunks])
 }
 
-fn serve_learn(shared: &Arc<Shared>, jobs: &Jobs, query: &Query) {
+/// Starts a job's thread: the service keeps answering meanwhile.
+fn start_job(
+    shared: &Arc<Shared>,
+    jobs: &Jobs,
+    learner: Arc<dyn Learner>,
+    job_id: String,
+    task_text: Option<String>,
+    paths: Vec<PathBuf>,
+) {
+    let shared = Arc::clone(shared);
+    let jobs = Arc::clone(jobs);
+    let name = format!("learn-{job_id}");
+    let spawned = std::thread::Builder::new()
+        .name(name)
+        .spawn(move || run_job(&shared, &jobs, learner.as_ref(), job_id, task_text, paths));
+    if let Err(e) = spawned {
+        log::error!("starting a learn job: {e}");
+    }
+}
+
+fn serve_chunk(shared: &Arc<Shared>, jobs: &Jobs, uploads: &Uploads, query: &Query) {
+    let key = query.key_expr().as_str().to_owned();
+    let Some(job_id) = shared.keys.parse_learn_chunk(&key) else {
+        return refuse(shared, query, &format!("{key}: not a learn chunk key"));
+    };
+    let bytes = query
+        .payload()
+        .map(|p| p.to_bytes().into_owned())
+        .unwrap_or_default();
+    let chunk: LearnChunk = match decode(&bytes) {
+        Ok(c) => c,
+        Err(e) => return refuse(shared, query, &e.to_string()),
+    };
+    if chunk.job_id != job_id {
+        return refuse(
+            shared,
+            query,
+            &format!(
+                "a chunk of job {} sent on the key of job {job_id}",
+                chunk.job_id
+            ),
+        );
+    }
+    let mut open = uploads.lock().unwrap_or_else(|p| p.into_inner());
+    let Some(upload) = open.get_mut(&job_id) else {
+        drop(open);
+        // Chunks of a job already complete are retries: answer with its progress.
+        let known = jobs
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .get(&job_id)
+            .cloned();
+        return match known {
+            Some(p) => reply(query, &key, &p),
+            None => refuse(
+                shared,
+                query,
+                &format!("no upload open for learn job {job_id}"),
+            ),
+        };
+    };
+    match upload.take(&chunk) {
+        Err(reason) => {
+            drop(open);
+            refuse(shared, query, &reason);
+        }
+        Ok(ChunkOutcome::Received { fraction }) => {
+            drop(open);
+            let p = progress(
+                &job_id,
+                "receiving_demos",
+                0.05 * fraction,
+                JobState::Running,
+            );
+            set_progress(shared, jobs, p.clone());
+            reply(query, &key, &p);
+        }
+        Ok(ChunkOutcome::Corrupt { reason }) => {
+            open.remove(&job_id);
+            drop(open);
+            let p = progress(
+                &job_id,
+                "receiving_demos",
+                0.05,
+                JobState::Failed {
+                    error: truncate(reason),
+                },
+            );
+            set_progress(shared, jobs, p.clone());
+            reply(query, &key, &p);
+        }
+        Ok(ChunkOutcome::Complete { paths }) => {
+            let task_text = open.remove(&job_id).and_then(|u| u.request.task_text);
+            drop(open);
+            let Some(learner) = shared.options.learner.clone() else {
+                return refuse(shared, query, "this cloud service runs no learner");
+            };
+            let p = progress(&job_id, "queued", 0.05, JobState::Running);
+            set_progress(shared, jobs, p.clone());
+            reply(query, &key, &p);
+            start_job(shared, jobs, learner, job_id, task_text, paths);
+        }
+    }
+}
+
+fn serve_learn(shared: &Arc<Shared>, jobs: &Jobs, uploads: &Uploads, query: &Query) {
     let key = query.key_expr().as_str().to_owned();
     let Some(job_id) = shared.keys.parse_learn_job(&key) else {
         return refuse(shared, query, &format!("{key}: not a learn job key"));
@@ -202,32 +320,37 @@ fn serve_learn(shared: &Arc<Shared>, jobs: &Jobs, query: &Query) {
         // The same job again (a retried request): its progress, not a second run.
         return reply(query, &key, &p);
     }
+    let Some(learner) = shared.options.learner.clone() else {
+        return refuse(shared, query, "this cloud service runs no learner");
+    };
     if request
         .demos
         .iter()
         .any(|d| matches!(d, DemoSource::Chunked { .. }))
     {
-        return refuse(
-            shared,
-            query,
-            "demos sent in chunks are not accepted by this service: give a path",
-        );
+        // The demos come as chunks on `<p>/learn/<job>/chunk`; the job starts with the last.
+        let upload = match Upload::open(request, &shared.options.upload_dir) {
+            Ok(u) => u,
+            Err(reason) => return refuse(shared, query, &reason),
+        };
+        uploads
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .insert(job_id.clone(), upload);
+        let first = progress(&job_id, "receiving_demos", 0.0, JobState::Running);
+        set_progress(shared, jobs, first.clone());
+        return reply(query, &key, &first);
     }
-    let Some(learner) = shared.options.learner.clone() else {
-        return refuse(shared, query, "this cloud service runs no learner");
-    };
     let first = progress(&job_id, "queued", 0.0, JobState::Running);
-    jobs.lock()
-        .unwrap_or_else(|p| p.into_inner())
-        .insert(job_id.clone(), first.clone());
+    set_progress(shared, jobs, first.clone());
     reply(query, &key, &first);
-    // The job runs on its own thread: the service keeps answering meanwhile.
-    let shared = Arc::clone(shared);
-    let jobs = Arc::clone(jobs);
-    let spawned = std::thread::Builder::new()
-        .name(format!("learn-{job_id}"))
-        .spawn(move || run_job(&shared, &jobs, learner.as_ref(), request));
-    if let Err(e) = spawned {
-        log::error!("starting learn job {job_id}: {e}");
-    }
+    let paths = request
+        .demos
+        .iter()
+        .filter_map(|d| match d {
+            DemoSource::Path { path } => Some(PathBuf::from(path)),
+            DemoSource::Chunked { .. } => None,
+        })
+        .collect();
+    start_job(shared, jobs, learner, job_id, request.task_text, paths);
 }

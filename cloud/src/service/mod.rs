@@ -22,6 +22,7 @@ mod error;
 mod event_publisher;
 mod fleet_members;
 mod learn_jobs;
+mod learn_upload;
 mod reports;
 
 use std::collections::BTreeMap;
@@ -53,6 +54,8 @@ pub struct CloudOptions {
     pub publish: PublishPolicy,
     /// How often the event log is read for new events.
     pub event_poll: Duration,
+    /// Where demos sent in chunks are staged (`<dir>/<job>/…`).
+    pub upload_dir: std::path::PathBuf,
 }
 
 impl std::fmt::Debug for CloudOptions {
@@ -63,6 +66,7 @@ impl std::fmt::Debug for CloudOptions {
             .field("learner", &self.learner.is_some())
             .field("publish", &self.publish)
             .field("event_poll", &self.event_poll)
+            .field("upload_dir", &self.upload_dir)
             .finish()
     }
 }
@@ -75,6 +79,7 @@ impl Default for CloudOptions {
             learner: None,
             publish: PublishPolicy::Candidate,
             event_poll: Duration::from_millis(10),
+            upload_dir: std::env::temp_dir().join("fmimic-uploads"),
         }
     }
 }
@@ -179,8 +184,8 @@ impl CloudService {
             event_publisher::spawn(&shared)?,
             fleet_members::spawn(&shared)?,
             fleet_members::spawn_status(&shared)?,
-            learn_jobs::spawn(&shared)?,
         ];
+        threads.extend(learn_jobs::spawn(&shared)?);
         threads.extend(reports::spawn(&shared)?);
         // Declared last: an edge that sees the token finds every queryable up.
         let token = session

@@ -7,6 +7,7 @@
 //! | `<p>/bank/query` | cloud queryable | retrieval requests → ranked skills |
 //! | `<p>/bank/events` | cloud publishes | published / retired skill versions |
 //! | `<p>/learn/<job>` | cloud queryable | learn jobs and their progress |
+//! | `<p>/learn/<job>/chunk` | cloud queryable | the chunks of a job's demos (`LearnChunk`) |
 //! | `<p>/sim/<worker>/<op>` | sim workers | scene reset / batched rollout queryables |
 //! | `<p>/fleet/<robot>` | edge liveliness token | fleet membership |
 //! | `<p>/fleet/<robot>/reports/<run>` | edge puts | run outcomes |
@@ -180,6 +181,25 @@ impl Keys {
         format!("{}/learn/*", self.prefix)
     }
 
+    /// Where a job's demo chunks (`LearnChunk`) are sent, one query each.
+    pub fn learn_chunk(&self, job_id: &str) -> Result<String, ValidationError> {
+        Ok(format!("{}/chunk", self.learn_job(job_id)?))
+    }
+
+    pub fn learn_chunks_all(&self) -> String {
+        format!("{}/learn/*/chunk", self.prefix)
+    }
+
+    /// Parses `<p>/learn/<job>/chunk` back into the job id.
+    pub fn parse_learn_chunk(&self, key: &str) -> Option<String> {
+        let job_id = key
+            .strip_prefix(&self.prefix)?
+            .strip_prefix("/learn/")?
+            .strip_suffix("/chunk")?;
+        validate::name("job_id", job_id).ok()?;
+        Some(job_id.to_owned())
+    }
+
     /// The liveliness token of a cloud service.
     pub fn cloud(&self, name: &str) -> Result<String, ValidationError> {
         self.key(&[("", "cloud"), ("cloud", name)])
@@ -239,6 +259,12 @@ mod tests {
         assert_eq!(k.bank_query(), "fmimic/bank/query");
         assert_eq!(k.bank_events(), "fmimic/bank/events");
         assert_eq!(k.learn_job("job-7").unwrap(), "fmimic/learn/job-7");
+        assert_eq!(k.learn_chunk("job-7").unwrap(), "fmimic/learn/job-7/chunk");
+        assert_eq!(
+            k.parse_learn_chunk("fmimic/learn/job-7/chunk").as_deref(),
+            Some("job-7")
+        );
+        assert_eq!(k.parse_learn_chunk("fmimic/learn/a/b/chunk"), None);
         assert_eq!(
             k.sim("w0", sim_op::ROLLOUT).unwrap(),
             "fmimic/sim/w0/rollout"

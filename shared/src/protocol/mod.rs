@@ -16,7 +16,9 @@ pub use messages::bank::{
     BankEvent, BankEventKind, RankedSkill, RetrievalRequest, RetrievalResponse,
 };
 pub use messages::fleet::{ReportAck, RunReply, RunRequest, RunResult, SimScene};
-pub use messages::learn::{DemoSource, JobState, LearnChunk, LearnProgress, LearnRequest};
+pub use messages::learn::{
+    DemoSource, JobState, LearnChunk, LearnProgress, LearnRequest, MAX_CHUNK_BYTES, MAX_DEMO_BYTES,
+};
 pub use messages::robot::{
     ErrorCode, GripperState, Observation, ObservedObject, RemoteError, RobotCommand, RobotReply,
     RobotRequest, RobotResponse, RobotState, Variant,
