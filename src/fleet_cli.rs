@@ -464,10 +464,12 @@ pub fn fleet(data_dir: &Path, command: FleetCommand) -> Result<()> {
             let last = crate::learn_job::submit(
                 &session,
                 &keys,
-                &job,
-                &demos,
-                task.as_deref(),
-                transport,
+                crate::learn_job::LearnJob {
+                    job_id: &job,
+                    demos: &demos,
+                    task_text: task.as_deref(),
+                    transport,
+                },
                 Duration::from_secs_f64(timeout_s.max(1.0)),
                 &mut |p| eprintln!("  {} {} {:.0}%", p.job_id, p.stage, p.fraction * 100.0),
             )?;

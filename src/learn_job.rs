@@ -76,17 +76,30 @@ fn hash_file(path: &Path) -> Result<(u64, ContentHash)> {
     Ok((total, ContentHash::from_blake3(hasher.finalize())))
 }
 
+/// A learn job to submit.
+#[derive(Debug, Clone, Copy)]
+pub struct LearnJob<'a> {
+    pub job_id: &'a str,
+    pub demos: &'a [PathBuf],
+    /// T_t when the user gives it.
+    pub task_text: Option<&'a str>,
+    pub transport: DemoTransport,
+}
+
 /// Submits a learn job and waits for its end; `progress` sees every progress message.
 pub fn submit(
     session: &zenoh::Session,
     keys: &Keys,
-    job_id: &str,
-    demos: &[PathBuf],
-    task_text: Option<&str>,
-    transport: DemoTransport,
+    job: LearnJob<'_>,
     timeout: Duration,
     progress: &mut dyn FnMut(&LearnProgress),
 ) -> Result<LearnProgress> {
+    let LearnJob {
+        job_id,
+        demos,
+        task_text,
+        transport,
+    } = job;
     let deadline = Instant::now() + timeout;
     let chunk_bytes = match transport {
         DemoTransport::Upload { chunk_bytes } => {

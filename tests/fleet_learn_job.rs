@@ -9,7 +9,7 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use fmimic::fleet_cli::DemoLearner;
-use fmimic::learn_job::{DemoTransport, submit};
+use fmimic::learn_job::{DemoTransport, LearnJob, submit};
 use fmimic_cloud::bank::Bank;
 use fmimic_cloud::service::{CloudOptions, CloudService};
 use fmimic_shared::model::{ContentHash, SkillStatus};
@@ -56,13 +56,17 @@ fn demos_by_path_and_in_chunks_are_learned_and_bad_uploads_refused() {
     let cloud = CloudService::start(s.clone(), Bank::open_in_memory().unwrap(), options).unwrap();
     let timeout = Duration::from_secs(300);
 
+    let demos = [demo.clone()];
+    let job = |job_id, transport| LearnJob {
+        job_id,
+        demos: &demos,
+        task_text: None,
+        transport,
+    };
     let by_path = submit(
         &s,
         &keys,
-        "by-path",
-        &[demo.clone()],
-        None,
-        DemoTransport::Path,
+        job("by-path", DemoTransport::Path),
         timeout,
         &mut |_| {},
     )
@@ -81,12 +85,12 @@ fn demos_by_path_and_in_chunks_are_learned_and_bad_uploads_refused() {
     let uploaded = submit(
         &s,
         &keys,
-        "uploaded",
-        &[demo.clone()],
-        None,
-        DemoTransport::Upload {
-            chunk_bytes: 64 * 1024,
-        },
+        job(
+            "uploaded",
+            DemoTransport::Upload {
+                chunk_bytes: 64 * 1024,
+            },
+        ),
         timeout,
         &mut |p| stages.push(p.stage.clone()),
     )
