@@ -31,6 +31,15 @@ pub struct SkillSummary {
     pub program_error: Option<String>,
     pub grasp_regions: usize,
     pub demos_used: usize,
+    /// The worst demo's reproduction error among those the program reproduces (mm).
+    #[serde(default)]
+    pub reproduction_worst_mm: Option<f64>,
+    /// Each demo's reproduction error (mm), outliers included.
+    #[serde(default)]
+    pub reproduction_per_demo_mm: Vec<f64>,
+    /// Demos (1-based) the program does not reproduce, left out by the consensus.
+    #[serde(default)]
+    pub outlier_demos: Vec<usize>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -122,6 +131,15 @@ pub fn learn_demos(
                 program_error: s.content.program_error.clone(),
                 grasp_regions: s.content.grasp_regions.len(),
                 demos_used: s.demos_used,
+                reproduction_worst_mm: s
+                    .reproduction_errors_m
+                    .iter()
+                    .enumerate()
+                    .filter(|(i, _)| !s.outlier_demos.contains(i))
+                    .map(|(_, e)| e * 1e3)
+                    .reduce(f64::max),
+                reproduction_per_demo_mm: s.reproduction_errors_m.iter().map(|e| e * 1e3).collect(),
+                outlier_demos: s.outlier_demos.iter().map(|i| i + 1).collect(),
             })
             .collect(),
         timing_s,
@@ -133,7 +151,15 @@ pub fn print_summary(summary: &LearnSummary) {
     println!("{} — {} demo(s)", summary.task_text, summary.demos);
     for s in &summary.skills {
         let detail = match (&s.family, s.reproduction_error_mm, &s.program_error) {
-            (Some(f), Some(e), _) => format!("{f}, reproduction {e:.2} mm"),
+            (Some(f), Some(e), _) => {
+                let worst = s.reproduction_worst_mm.unwrap_or(e);
+                let outliers = if s.outlier_demos.is_empty() {
+                    String::new()
+                } else {
+                    format!(", outlier demos {:?}", s.outlier_demos)
+                };
+                format!("{f}, reproduction mean {e:.2} / worst {worst:.2} mm{outliers}")
+            }
             (_, _, Some(err)) => format!("no program: {err}"),
             _ => format!("{} grasp region(s)", s.grasp_regions),
         };

@@ -54,6 +54,10 @@ pub struct LearnedSkill {
     pub demos_used: usize,
     /// Reasoner rounds the manipulation program took (0 for a grasp).
     pub program_attempts: usize,
+    /// Each demo's reproduction error of the program (m); empty without one.
+    pub reproduction_errors_m: Vec<f64>,
+    /// Demos (0-based) the program does not reproduce, left out by the consensus.
+    pub outlier_demos: Vec<usize>,
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -302,6 +306,8 @@ fn learn_prepared(
                     content,
                     demos_used: grasps.len(),
                     program_attempts: 0,
+                    reproduction_errors_m: vec![],
+                    outlier_demos: vec![],
                 });
                 // A held motion when no manipulation of the first demo uses the grasped object
                 // as its tool.
@@ -443,7 +449,9 @@ fn manipulation_skill(
     meshes: Vec<ObjectMesh>,
     symmetries: BTreeMap<String, Symmetry>,
 ) -> Result<LearnedSkill, LearnError> {
-    let learned = learn_manipulation_constraints(text, demos, reasoner, &params.program)?;
+    let mut learned = learn_manipulation_constraints(text, demos, reasoner, &params.program)?;
+    let reproduction_errors_m = std::mem::take(&mut learned.reproduction_errors_m);
+    let outlier_demos = std::mem::take(&mut learned.outlier_demos);
     let first = &demos[0];
     let keypoint = |object: &ObjectProperties, index: u32, pose| KeypointFrame {
         index,
@@ -479,7 +487,9 @@ fn manipulation_skill(
         skill_id,
         content,
         meshes,
-        demos_used: demos.len(),
+        demos_used: demos.len() - outlier_demos.len(),
         program_attempts: learned.attempts,
+        reproduction_errors_m,
+        outlier_demos,
     })
 }

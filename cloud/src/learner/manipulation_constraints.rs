@@ -4,16 +4,30 @@
 //! distance within `reproduction_tolerance_m` — else it is rejected and the reasoner is asked
 //! again with the reason, up to `max_attempts`. A skill whose programs were all rejected keeps
 //! the last reason instead of a program.
+//!
+//! Several demos (paper: Φ_s, Φ_g from the interactions of all demos, uniform ℱ from the
+//! first): the program is fitted to the constrained part of each demo's motion
+//! ([`super::constrained_motion`]), with a free placement offset where the demos put the
+//! slave in different spots, and it must reproduce *each* demo within the tolerance, run on
+//! that demo's own objects and keypoint frames (and its own offset). When no program does,
+//! a consensus over the demos keeps the largest majority one program reproduces and names
+//! the others as outliers.
 
-use nalgebra::Point3;
+use std::collections::BTreeMap;
+
+use nalgebra::{Isometry3, Point3};
 
 use fmimic_shared::model::KeypointFrame;
 use fmimic_shared::model::{ObjectProperties, SemanticConstraint, SkillProgram, Waypoint};
 use fmimic_shared::program::{ProgramInputs, ProgramLimits, run_program};
-use fmimic_shared::reasoner::{ManipulationConstraintRequest, Reasoner, ReasonerError};
+use fmimic_shared::reasoner::{
+    ManipulationConstraint, ManipulationConstraintRequest, Reasoner, ReasonerError,
+};
 use fmimic_shared::validate::Validate;
 
-use crate::reasoner::offline::trajectory_families::path_distance;
+use crate::reasoner::offline::trajectory_families::{free_offset, path_distance};
+
+use super::constrained_motion::{constrained_part, held_program, object_frame_motion};
 
 use super::keypoint_waypoint_extraction::ManipulationInteraction;
 
@@ -50,6 +64,10 @@ pub struct LearnedConstraints {
     pub reproduction_error_m: Option<f64>,
     pub program_error: Option<String>,
     pub attempts: usize,
+    /// Each demo's reproduction error (m), outliers included.
+    pub reproduction_errors_m: Vec<f64>,
+    /// Demos (0-based) the accepted program does not reproduce: left out by the consensus.
+    pub outlier_demos: Vec<usize>,
 }
 
 fn positions(w: &[Waypoint]) -> Vec<Point3<f64>> {
@@ -58,26 +76,172 @@ fn positions(w: &[Waypoint]) -> Vec<Point3<f64>> {
         .collect()
 }
 
-/// Runs `program` on every demo's objects; the mean reproduction error, or why it failed.
+fn is_held(demo: &ManipulationDemo) -> bool {
+    demo.slave.category == "gripper"
+}
+
+/// The waypoints a program must reproduce for `demo`: the constrained part of its motion
+/// ([`constrained_part`]) onto a master, the whole held motion.
+pub fn target_waypoints(demo: &ManipulationDemo) -> Vec<Waypoint> {
+    if is_held(demo) {
+        demo.interaction.waypoints.clone()
+    } else {
+        constrained_part(&demo.interaction.waypoints)
+    }
+}
+
+/// The waypoints the reasoner fits for `demo`: the target ones, a held motion as the motion of
+/// the object frame ([`object_frame_motion`]).
+fn fit_waypoints(demo: &ManipulationDemo) -> Vec<Waypoint> {
+    if is_held(demo) {
+        object_frame_motion(
+            &demo.interaction.waypoints,
+            &demo.interaction.master_keypoint,
+        )
+    } else {
+        constrained_part(&demo.interaction.waypoints)
+    }
+}
+
+fn inputs_of(d: &ManipulationDemo, params: BTreeMap<String, f64>) -> ProgramInputs {
+    ProgramInputs {
+        master: d.master.clone(),
+        slave: d.slave.clone(),
+        master_keypoint: d.interaction.master_keypoint,
+        slave_keypoint: d.interaction.slave_keypoint,
+        params,
+    }
+}
+
+/// Runs `program` on every demo's objects (with the demo's own placement offset when the
+/// program has one, [`free_offset`]); each demo's reproduction error (mean path distance to
+/// its target waypoints), or why the program failed.
+pub fn reproduction_errors(
+    program: &SkillProgram,
+    demos: &[ManipulationDemo],
+) -> Result<Vec<f64>, String> {
+    let limits = ProgramLimits::default();
+    let has_offset = free_offset::OFFSET_PARAMS
+        .iter()
+        .all(|p| program.source.contains(&format!("given.{p}")));
+    demos
+        .iter()
+        .enumerate()
+        .map(|(i, d)| {
+            let run = |params| {
+                run_program(program, &inputs_of(d, params), &limits)
+                    .map_err(|e| format!("program error on demo {}: {e}", i + 1))
+            };
+            let target = target_waypoints(d);
+            let mut out = run(BTreeMap::new())?;
+            if has_offset {
+                // This demo's offset: where its path ends against where the program's does.
+                let (want, got) = (
+                    free_offset::lateral_end(&target),
+                    free_offset::lateral_end(&out),
+                );
+                let params = free_offset::OFFSET_PARAMS
+                    .iter()
+                    .zip([want[0] - got[0], want[1] - got[1]])
+                    .map(|(k, v)| ((*k).to_owned(), v))
+                    .collect();
+                out = run(params)?;
+            }
+            Ok(path_distance(&positions(&out), &positions(&target)))
+        })
+        .collect()
+}
+
+/// The mean of [`reproduction_errors`].
 pub fn reproduction_error(
     program: &SkillProgram,
     demos: &[ManipulationDemo],
 ) -> Result<f64, String> {
-    let limits = ProgramLimits::default();
-    let mut total = 0.0;
-    for (i, d) in demos.iter().enumerate() {
-        let inputs = ProgramInputs {
-            master: d.master.clone(),
-            slave: d.slave.clone(),
-            master_keypoint: d.interaction.master_keypoint,
-            slave_keypoint: d.interaction.slave_keypoint,
-            params: Default::default(),
-        };
-        let out = run_program(program, &inputs, &limits)
-            .map_err(|e| format!("program error on demo {}: {e}", i + 1))?;
-        total += path_distance(&positions(&out), &positions(&d.interaction.waypoints));
+    let e = reproduction_errors(program, demos)?;
+    Ok(e.iter().sum::<f64>() / e.len().max(1) as f64)
+}
+
+/// The reasoner's request for the demos `subset` of `demos`.
+fn request_for(
+    subtask_text: &str,
+    demos: &[ManipulationDemo],
+    subset: &[usize],
+) -> ManipulationConstraintRequest {
+    let first = &demos[0];
+    let keypoint = |object: &ObjectProperties, pose| KeypointFrame {
+        index: 0,
+        object: object.name.clone(),
+        object_from_keypoint: pose,
+    };
+    // A held motion is fitted in the object frame itself.
+    let master_keypoint = if is_held(first) {
+        Isometry3::identity()
+    } else {
+        first.interaction.master_keypoint
+    };
+    ManipulationConstraintRequest {
+        subtask_text: subtask_text.to_owned(),
+        master: first.master.clone(),
+        slave: first.slave.clone(),
+        master_keypoint: keypoint(&first.master, master_keypoint),
+        slave_keypoint: keypoint(&first.slave, first.interaction.slave_keypoint),
+        demos: subset.iter().map(|&i| fit_waypoints(&demos[i])).collect(),
+        demo_objects: subset
+            .iter()
+            .map(|&i| (demos[i].master.clone(), demos[i].slave.clone()))
+            .collect(),
+        image_png: None,
+        feedback: None,
     }
-    Ok(total / demos.len().max(1) as f64)
+}
+
+/// A reasoner's answer and each demo's reproduction error of it (or why it could not run).
+type Checked = (ManipulationConstraint, Result<Vec<f64>, String>);
+
+/// One reasoner round: its answer (a held motion's program turned into the grasp frame) and
+/// every demo's reproduction error; `Ok(None)` when the reasoner has no answer (its reason is
+/// pushed on `reasons`).
+fn attempt(
+    request: &ManipulationConstraintRequest,
+    demos: &[ManipulationDemo],
+    reasoner: &dyn Reasoner,
+    reasons: &mut Vec<String>,
+) -> Result<Option<Checked>, ReasonerError> {
+    let mut answer = match reasoner.manipulation_constraint(request) {
+        Ok(a) => a,
+        Err(ReasonerError::NoAnswer { reason, .. }) => {
+            reasons.push(reason);
+            return Ok(None);
+        }
+        Err(e) => return Err(e),
+    };
+    if let Err(e) = answer.validate() {
+        return Ok(Some((answer, Err(format!("invalid answer: {e}")))));
+    }
+    if is_held(&demos[0]) {
+        answer.program.source = held_program(&answer.program.source);
+    }
+    let errors = reproduction_errors(&answer.program, demos);
+    Ok(Some((answer, errors)))
+}
+
+fn learned(
+    answer: ManipulationConstraint,
+    errors: &[f64],
+    inliers: &[usize],
+    attempts: usize,
+) -> LearnedConstraints {
+    let kept: Vec<f64> = inliers.iter().map(|&i| errors[i]).collect();
+    LearnedConstraints {
+        semantic: answer.semantic,
+        program: Some(answer.program),
+        high_precision: answer.high_precision,
+        reproduction_error_m: Some(kept.iter().sum::<f64>() / kept.len().max(1) as f64),
+        program_error: None,
+        attempts,
+        reproduction_errors_m: errors.to_vec(),
+        outlier_demos: (0..errors.len()).filter(|i| !inliers.contains(i)).collect(),
+    }
 }
 
 pub fn learn_manipulation_constraints(
@@ -86,83 +250,86 @@ pub fn learn_manipulation_constraints(
     reasoner: &dyn Reasoner,
     params: &ProgramCheckParams,
 ) -> Result<LearnedConstraints, ReasonerError> {
-    let first = &demos[0];
-    let keypoint = |object: &ObjectProperties, pose| KeypointFrame {
-        index: 0,
-        object: object.name.clone(),
-        object_from_keypoint: pose,
-    };
-    let mut request = ManipulationConstraintRequest {
-        subtask_text: subtask_text.to_owned(),
-        master: first.master.clone(),
-        slave: first.slave.clone(),
-        master_keypoint: keypoint(&first.master, first.interaction.master_keypoint),
-        slave_keypoint: keypoint(&first.slave, first.interaction.slave_keypoint),
-        demos: demos
-            .iter()
-            .map(|d| d.interaction.waypoints.clone())
-            .collect(),
-        demo_objects: demos
-            .iter()
-            .map(|d| (d.master.clone(), d.slave.clone()))
-            .collect(),
-        image_png: None,
-        feedback: None,
-    };
+    let tol = params.reproduction_tolerance_m;
+    let all: Vec<usize> = (0..demos.len()).collect();
+    let mut request = request_for(subtask_text, demos, &all);
     let mut reasons: Vec<String> = Vec::new();
     let mut last_semantic = SemanticConstraint::default();
     let mut high_precision = false;
-    for attempt in 1..=params.max_attempts.max(1) {
-        let answer = match reasoner.manipulation_constraint(&request) {
-            Ok(a) => a,
-            Err(ReasonerError::NoAnswer { reason, .. }) => {
-                reasons.push(reason);
-                return Ok(LearnedConstraints {
-                    semantic: last_semantic,
-                    program: None,
-                    high_precision,
-                    reproduction_error_m: None,
-                    program_error: Some(reasons.join("; ")),
-                    attempts: attempt,
-                });
-            }
-            Err(e) => return Err(e),
-        };
-        if let Err(e) = answer.validate() {
-            reasons.push(format!("attempt {attempt}: invalid answer: {e}"));
-        } else {
-            last_semantic = answer.semantic.clone();
-            high_precision = answer.high_precision;
-            let family = answer.program.family.clone();
-            match reproduction_error(&answer.program, demos) {
-                Ok(error) if error <= params.reproduction_tolerance_m => {
-                    return Ok(LearnedConstraints {
-                        semantic: answer.semantic,
-                        program: Some(answer.program),
-                        high_precision: answer.high_precision,
-                        reproduction_error_m: Some(error),
-                        program_error: None,
-                        attempts: attempt,
-                    });
-                }
-                Ok(error) => reasons.push(format!(
-                    "family {family}: reproduction error {:.1} mm exceeds {:.1} mm",
-                    error * 1e3,
-                    params.reproduction_tolerance_m * 1e3
-                )),
-                Err(e) => reasons.push(format!("family {family}: {e}")),
-            }
-        }
-        request.feedback = Some(reasons.join("; "));
-    }
-    Ok(LearnedConstraints {
-        semantic: last_semantic,
+    let mut attempts = 0;
+    let none = |reasons: &[String], semantic, high_precision, attempts| LearnedConstraints {
+        semantic,
         program: None,
         high_precision,
         reproduction_error_m: None,
         program_error: Some(reasons.join("; ")),
-        attempts: params.max_attempts,
-    })
+        attempts,
+        reproduction_errors_m: vec![],
+        outlier_demos: vec![],
+    };
+    // Every demo: the program must reproduce each of them within the tolerance.
+    for _ in 1..=params.max_attempts.max(1) {
+        attempts += 1;
+        let Some((answer, errors)) = attempt(&request, demos, reasoner, &mut reasons)? else {
+            break;
+        };
+        last_semantic = answer.semantic.clone();
+        high_precision = answer.high_precision;
+        let family = answer.program.family.clone();
+        match errors {
+            Ok(e) if e.iter().all(|e| *e <= tol) => {
+                return Ok(learned(answer, &e, &all, attempts));
+            }
+            Ok(e) => reasons.push(format!(
+                "family {family}: reproduction error {} mm exceeds {:.1} mm",
+                e.iter()
+                    .map(|e| format!("{:.1}", e * 1e3))
+                    .collect::<Vec<_>>()
+                    .join(" / "),
+                tol * 1e3
+            )),
+            Err(e) => reasons.push(format!("family {family}: {e}")),
+        }
+        request.feedback = Some(reasons.join("; "));
+    }
+    // Consensus over the demos (RANSAC with one demo as the sample): the program of each demo
+    // alone is checked on all; the largest set it reproduces, if a majority, is fitted again
+    // and the demos outside it are reported as outliers (a grounding slip, a demo done
+    // otherwise), not silently averaged in.
+    if demos.len() >= 3 {
+        let mut best: Vec<usize> = vec![];
+        for i in 0..demos.len() {
+            attempts += 1;
+            let one = request_for(subtask_text, demos, &[i]);
+            let mut quiet = Vec::new();
+            if let Some((_, Ok(e))) = attempt(&one, demos, reasoner, &mut quiet)? {
+                let inliers: Vec<usize> = (0..demos.len()).filter(|&k| e[k] <= tol).collect();
+                if inliers.len() > best.len() {
+                    best = inliers;
+                }
+            }
+        }
+        if 2 * best.len() > demos.len() {
+            attempts += 1;
+            let subset = request_for(subtask_text, demos, &best);
+            if let Some((answer, Ok(e))) = attempt(&subset, demos, reasoner, &mut reasons)?
+                && best.iter().all(|&k| e[k] <= tol)
+            {
+                return Ok(learned(answer, &e, &best, attempts));
+            }
+            reasons.push(format!(
+                "the {} demos one program reproduces ({:?}) give no common program",
+                best.len(),
+                best.iter().map(|k| k + 1).collect::<Vec<_>>()
+            ));
+        } else {
+            reasons.push(format!(
+                "no program of one demo reproduces a majority of the {} demos",
+                demos.len()
+            ));
+        }
+    }
+    Ok(none(&reasons, last_semantic, high_precision, attempts))
 }
 
 #[cfg(test)]

@@ -3,6 +3,7 @@
 //! regions) and manipulation constraints (a skill program checked against the demos) → skills
 //! and a plan for the knowledge bank. One file per step.
 
+pub mod constrained_motion;
 mod error;
 pub mod grasp_constraints;
 pub mod grasp_opening;

@@ -2,12 +2,19 @@
 //! ([`super::trajectory_families`]). The simplest family whose fit explains every demo within
 //! `fit_tolerance_m` writes the program; a family named in the learner's feedback (its program
 //! was rejected) is passed over. Φ_s is the family's description in words.
+//!
+//! A manipulation of one object onto another (not a held motion of the gripper) gets a free
+//! placement offset across the master keypoint frame ([`free_offset`]): the family is fitted to
+//! the demos moved onto their mean end point, and the program takes each demo's offset as a
+//! parameter (eq. for Φ_g: the parameters the object properties do not explain stay free,
+//! bounded by the demos' range).
 
 use fmimic_shared::model::{ProgramLanguage, SemanticConstraint, SkillProgram};
 use fmimic_shared::reasoner::{
     ManipulationConstraint, ManipulationConstraintRequest, ReasonerError,
 };
 
+use super::trajectory_families::free_offset;
 use super::trajectory_families::{DemoPath, fit_all};
 
 pub(super) fn manipulation_constraint(
@@ -20,8 +27,19 @@ pub(super) fn manipulation_constraint(
             what: "at least two waypoints per demo",
         });
     }
-    let demos: Vec<DemoPath<'_>> = request
+    let held = request.slave.category == "gripper";
+    let offsets: Vec<[f64; 2]> = if held {
+        vec![[0.0; 2]; request.demos.len()]
+    } else {
+        free_offset::offsets(&request.demos)
+    };
+    let placed: Vec<Vec<fmimic_shared::model::Waypoint>> = request
         .demos
+        .iter()
+        .zip(&offsets)
+        .map(|(w, o)| free_offset::shifted(w, *o))
+        .collect();
+    let demos: Vec<DemoPath<'_>> = placed
         .iter()
         .enumerate()
         .map(|(i, w)| {
@@ -60,14 +78,28 @@ pub(super) fn manipulation_constraint(
                 fit_tolerance_m * 1e3
             ),
         })?;
+    let (source, placement) = if held {
+        (chosen.source, String::new())
+    } else {
+        let spread = free_offset::spread_m(&offsets);
+        (
+            free_offset::wrap(&chosen.source, &offsets),
+            format!(
+                "; placed anywhere within {:.0} × {:.0} mm across the {} (the demos' spread)",
+                spread[0] * 1e3,
+                spread[1] * 1e3,
+                request.master.name
+            ),
+        )
+    };
     Ok(ManipulationConstraint {
         semantic: SemanticConstraint {
-            text: format!("{}: {}", request.subtask_text, chosen.semantic),
+            text: format!("{}: {}{placement}", request.subtask_text, chosen.semantic),
             groups: vec![chosen.family.to_owned()],
         },
         program: SkillProgram {
             language: ProgramLanguage::Rhai,
-            source: chosen.source,
+            source,
             family: chosen.family.to_owned(),
         },
         high_precision: chosen.high_precision,

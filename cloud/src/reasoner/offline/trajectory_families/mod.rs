@@ -7,6 +7,7 @@
 //! demonstrated path scaled to the master's bounding box (always fits).
 
 mod arc;
+pub mod free_offset;
 mod line;
 mod param_model;
 mod path;
