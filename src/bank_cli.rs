@@ -81,13 +81,8 @@ fn status_name(s: SkillStatus) -> String {
         .unwrap_or_default()
 }
 
-fn now_unix_ms() -> u64 {
-    std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0, |d| d.as_millis() as u64)
-}
-
-fn open(data_dir: &Path, text: Option<TextModel>) -> Result<Bank> {
+/// The bank of the data directory, with the text model's embedder when one is asked for.
+pub fn open_bank(data_dir: &Path, text: Option<TextModel>) -> Result<Bank> {
     let path = data_dir.join(BANK_FILE);
     let bank = Bank::open(&path).with_context(|| format!("opening {}", path.display()))?;
     Ok(match text.map(text_model::load).transpose()?.flatten() {
@@ -109,7 +104,7 @@ pub fn run(data_dir: &Path, args: BankArgs) -> Result<()> {
             status,
             all_versions,
         } => {
-            let bank = open(data_dir, None)?;
+            let bank = open_bank(data_dir, None)?;
             let skills = bank.skills(&SkillFilter {
                 status,
                 latest_only: !all_versions,
@@ -156,7 +151,7 @@ pub fn run(data_dir: &Path, args: BankArgs) -> Result<()> {
                 ),
                 None => (skill.clone(), None),
             };
-            let bank = open(data_dir, None)?;
+            let bank = open_bank(data_dir, None)?;
             let s = bank.skill(&skill_id, version)?;
             if json {
                 return print_json(&s);
@@ -164,8 +159,8 @@ pub fn run(data_dir: &Path, args: BankArgs) -> Result<()> {
             show(&s);
         }
         BankCommand::Export { file } => {
-            let bank = open(data_dir, None)?;
-            let summary = bank.export(&file, now_unix_ms())?;
+            let bank = open_bank(data_dir, None)?;
+            let summary = bank.export(&file, crate::now_unix_ms())?;
             if json {
                 return print_json(&summary);
             }
@@ -178,8 +173,8 @@ pub fn run(data_dir: &Path, args: BankArgs) -> Result<()> {
             );
         }
         BankCommand::Import { file } => {
-            let mut bank = open(data_dir, Some(args.text_model))?;
-            let summary = bank.import(&file, now_unix_ms())?;
+            let mut bank = open_bank(data_dir, Some(args.text_model))?;
+            let summary = bank.import(&file, crate::now_unix_ms())?;
             if json {
                 return print_json(&summary);
             }
@@ -195,7 +190,7 @@ pub fn run(data_dir: &Path, args: BankArgs) -> Result<()> {
             );
         }
         BankCommand::Retrieve { query, top, status } => {
-            let bank = open(data_dir, Some(args.text_model))?;
+            let bank = open_bank(data_dir, Some(args.text_model))?;
             let t0 = Instant::now();
             let ranked = bank.retrieve(&query, top, status)?;
             let elapsed_ms = t0.elapsed().as_secs_f64() * 1e3;
@@ -223,7 +218,7 @@ pub fn run(data_dir: &Path, args: BankArgs) -> Result<()> {
             println!("{} in {elapsed_ms:.1} ms", bank.retrieval_model());
         }
         BankCommand::Events { since, limit } => {
-            let bank = open(data_dir, None)?;
+            let bank = open_bank(data_dir, None)?;
             let events = bank.events_since(since, limit)?;
             if json {
                 return print_json(&events);
@@ -240,7 +235,7 @@ pub fn run(data_dir: &Path, args: BankArgs) -> Result<()> {
             }
         }
         BankCommand::Check => {
-            let bank = open(data_dir, None)?;
+            let bank = open_bank(data_dir, None)?;
             let report = bank.check()?;
             if json {
                 print_json(&report)?;
@@ -264,11 +259,12 @@ pub fn run(data_dir: &Path, args: BankArgs) -> Result<()> {
             }
         }
         BankCommand::Synth { count, seed, start } => {
-            let mut bank = open(data_dir, Some(args.text_model))?;
+            let mut bank = open_bank(data_dir, Some(args.text_model))?;
             let mut out = std::io::stdout().lock();
             for i in start..start.saturating_add(count) {
                 let s = synthetic::generate(seed, i);
-                let stored = bank.insert_skill(&s.skill_id, s.content, &s.meshes, now_unix_ms())?;
+                let stored =
+                    bank.insert_skill(&s.skill_id, s.content, &s.meshes, crate::now_unix_ms())?;
                 // Printed only after the commit returned: the crash test relies on it.
                 writeln!(
                     out,

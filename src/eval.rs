@@ -2,24 +2,30 @@
 //!
 //! For each task: the scripted demonstrator records demos on seeds 0, 1, … (as many as the
 //! largest `--demos` count); for each count n the first n demos are grounded and learned
-//! through the real learn path (`learn::learn_demos`, offline reasoner), and the learned
-//! skills run through the edge executor (three-step retrieval, candidates, feasibility,
-//! monitoring, corrections) on a simulated robot with perception noise, on seeds `--seed`,
-//! `--seed + 1`, …, which must not overlap the demo seeds. The task's own success predicate
-//! (sim ground truth) decides each episode.
+//! through the real learn path (`learn::learn_demos`, offline reasoner), stored in the bank of
+//! an in-process fleet (`LocalFleet`: cloud service, edge agent, sim robot, over loopback
+//! Zenoh) and published (the versions of the same skills published before are retired), and,
+//! once in the edge's cache, run by the edge — asked over the bus, as `fmimic run` would —
+//! with the edge executor (three-step retrieval among every task's skills in the cache,
+//! candidates, feasibility, monitoring, corrections) on the simulated robot with perception
+//! noise, on seeds `--seed`, `--seed + 1`, …, which must not overlap the demo seeds. The
+//! task's own success predicate (sim ground truth) decides each episode.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
 use serde::Serialize;
 
-use fmimic_edge::executor::InMemorySkills;
-use fmimic_edge::robot::{Robot, Variant};
+use fmimic_cloud::learner::LearnedTask;
+use fmimic_cloud::service::publish_without_validation;
+use fmimic_edge::robot::Variant;
+use fmimic_shared::model::{RunOutcome, SkillStatus};
+use fmimic_shared::protocol::{RunResult, SimScene};
 
 use crate::learn::learn_demos;
-use crate::run_local::{LocalRun, run_on, stdio_sim_robot};
+use crate::local_fleet::{LocalFleet, LocalFleetOptions};
 use crate::sim::{RecordRequest, record};
 
 #[derive(Debug, Clone)]
@@ -107,15 +113,28 @@ fn check(options: &EvalOptions) -> Result<usize> {
     Ok(max_demos)
 }
 
-/// Records `count` demos of `task` (seeds 0..count), reusing recordings already there.
-fn record_demos(options: &EvalOptions, task: &str, count: usize) -> Result<Vec<PathBuf>> {
-    let dir = options.work_dir.join("demos");
-    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+/// Recording settings of the demos.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DemoFormat {
+    pub width: u32,
+    pub height: u32,
+    pub fps: f64,
+}
+
+/// Records `count` demos of `task` (seen variant, seeds 0..count) into `dir`, reusing
+/// recordings already there.
+pub fn record_demos(
+    dir: &Path,
+    task: &str,
+    count: usize,
+    format: DemoFormat,
+) -> Result<Vec<PathBuf>> {
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     let mut paths = Vec::with_capacity(count);
     for seed in 0..count as u64 {
         let path = dir.join(format!(
             "{task}-seen-{seed}-{}x{}-{}hz.mcap",
-            options.width, options.height, options.fps
+            format.width, format.height, format.fps
         ));
         if !path.exists() {
             let partial = path.with_extension("mcap.partial");
@@ -124,9 +143,9 @@ fn record_demos(options: &EvalOptions, task: &str, count: usize) -> Result<Vec<P
                     task,
                     variant: "seen",
                     seed,
-                    width: options.width,
-                    height: options.height,
-                    fps: options.fps,
+                    width: format.width,
+                    height: format.height,
+                    fps: format.fps,
                     extra: &[],
                 },
                 &partial,
@@ -142,8 +161,37 @@ fn record_demos(options: &EvalOptions, task: &str, count: usize) -> Result<Vec<P
     Ok(paths)
 }
 
+/// Publishes the learned versions for the evaluation (retiring the versions of the same
+/// skills published before, so the edge runs only these) and waits for them in the edge's cache.
+fn publish_for_eval(fleet: &LocalFleet, learned: &LearnedTask) -> Result<Vec<(String, u32)>> {
+    let now = crate::now_unix_ms();
+    let versions = fleet.with_bank(|bank| -> Result<Vec<(String, u32)>> {
+        let stored = bank.insert_learned(learned, now)?;
+        let mut versions = Vec::with_capacity(stored.len());
+        for s in &stored {
+            for old in bank.skill_versions(&s.skill_id)? {
+                if old.version != s.version && old.status == SkillStatus::Published {
+                    bank.set_status(&old.skill_id, old.version, SkillStatus::Retired, None, now)?;
+                }
+            }
+            if s.status != SkillStatus::Published {
+                publish_without_validation(bank, &s.skill_id, s.version, now)?;
+            }
+            versions.push((s.skill_id.clone(), s.version));
+        }
+        Ok(versions)
+    })??;
+    fleet.wait_until_cached(
+        &versions,
+        &[learned.plan.plan_id.as_str()],
+        Duration::from_secs(10),
+    )?;
+    Ok(versions)
+}
+
 fn evaluate_count(
     options: &EvalOptions,
+    fleet: &LocalFleet,
     task: &str,
     demos: &[PathBuf],
     progress: &mut dyn FnMut(&str),
@@ -153,76 +201,56 @@ fn evaluate_count(
     let started = Instant::now();
     let learned = learn_demos(demos, None, &reasoner);
     timing_s.insert("learn".into(), started.elapsed().as_secs_f64());
+    let failed = |e: anyhow::Error, timing_s| DemoCountResult {
+        demos: demos.len(),
+        success: 0.0,
+        episodes: Vec::new(),
+        learn_error: Some(format!("{e:#}")),
+        reproduction_error_mm: BTreeMap::new(),
+        timing_s,
+    };
     let (learned, summary) = match learned {
         Ok(l) => l,
-        Err(e) => {
-            return Ok(DemoCountResult {
-                demos: demos.len(),
-                success: 0.0,
-                episodes: Vec::new(),
-                learn_error: Some(format!("{e:#}")),
-                reproduction_error_mm: BTreeMap::new(),
-                timing_s,
-            });
-        }
+        Err(e) => return Ok(failed(e, timing_s)),
     };
     let reproduction_error_mm = summary
         .skills
         .iter()
         .map(|s| (s.skill_id.clone(), s.reproduction_error_mm))
         .collect();
-    let skills: Vec<_> = learned
-        .skills
-        .iter()
-        .map(|s| (s.skill_id.clone(), s.content.clone()))
-        .collect();
-    let source = InMemorySkills::from_learned(learned.plan.clone(), &skills);
-    let mut robot = stdio_sim_robot("eval", options.noise_mm, options.noise_deg)?;
+    let t0 = Instant::now();
+    if let Err(e) = publish_for_eval(fleet, &learned) {
+        return Ok(failed(e.context("publishing to the fleet"), timing_s));
+    }
+    timing_s.insert("publish_to_edge_cache".into(), t0.elapsed().as_secs_f64());
     let mut episodes = Vec::with_capacity(options.episodes as usize);
     let run_started = Instant::now();
     for k in 0..u64::from(options.episodes) {
         let seed = options.seed + k;
-        let run = LocalRun {
-            skills: Vec::new(),
+        let scene = SimScene {
             task: task.to_owned(),
             variant: Variant::Seen,
             seed,
-            instruction: learned.plan.task_text.clone(),
-            noise_mm: options.noise_mm,
-            noise_deg: options.noise_deg,
-            log: None,
         };
         let t0 = Instant::now();
-        let episode = match run_on(&mut robot, &source, &run, None) {
-            Ok(r) => Episode {
+        let episode = match fleet.run(&learned.plan.task_text, scene, 600.0)? {
+            RunResult::Report(report) => Episode {
                 seed,
-                success: r.success,
-                error: match (&r.report.outcome, r.success) {
-                    (_, true) => None,
-                    (fmimic_shared::model::RunOutcome::Failure { reason }, false) => {
-                        Some(reason.clone())
-                    }
-                    (fmimic_shared::model::RunOutcome::Success, false) => {
-                        Some("the run finished but the task's goal is not reached".into())
-                    }
+                success: report.outcome == RunOutcome::Success,
+                error: match &report.outcome {
+                    RunOutcome::Success => None,
+                    RunOutcome::Failure { reason } => Some(reason.clone()),
                 },
-                corrections: r.report.subtasks.iter().map(|s| s.corrections).sum(),
+                corrections: report.subtasks.iter().map(|s| s.corrections).sum(),
                 duration_s: t0.elapsed().as_secs_f64(),
             },
-            Err(e) => {
-                // The episode fails; a bridge that no longer answers is restarted.
-                let message = format!("{e:#}");
-                if robot.query_success().is_err() {
-                    robot = stdio_sim_robot("eval", options.noise_mm, options.noise_deg)?;
-                }
-                Episode {
-                    seed,
-                    success: false,
-                    error: Some(message),
-                    corrections: 0,
-                    duration_s: t0.elapsed().as_secs_f64(),
-                }
-            }
+            RunResult::Refused { reason } => Episode {
+                seed,
+                success: false,
+                error: Some(format!("the edge refused the run: {reason}")),
+                corrections: 0,
+                duration_s: t0.elapsed().as_secs_f64(),
+            },
         };
         progress(&format!(
             "{task} ({} demos) seed {seed}: {}",
@@ -250,14 +278,35 @@ fn evaluate_count(
 /// Runs the evaluation; `progress` gets one line per finished step.
 pub fn run(options: &EvalOptions, progress: &mut dyn FnMut(&str)) -> Result<EvalReport> {
     let max_demos = check(options)?;
+    let fleet_dir = options.work_dir.join("fleet");
+    if fleet_dir.exists() {
+        std::fs::remove_dir_all(&fleet_dir).with_context(|| {
+            format!(
+                "clearing the last evaluation's fleet {}",
+                fleet_dir.display()
+            )
+        })?;
+    }
+    progress("starting the cloud, an edge agent and a sim robot in this process");
+    let fleet = LocalFleet::start(&LocalFleetOptions {
+        robot: "eval".into(),
+        noise_mm: options.noise_mm,
+        noise_deg: options.noise_deg,
+        dir: fleet_dir,
+    })?;
     let mut tasks = BTreeMap::new();
     for task in &options.tasks {
         progress(&format!("{task}: recording {max_demos} demo(s)"));
-        let paths = record_demos(options, task, max_demos)?;
+        let format = DemoFormat {
+            width: options.width,
+            height: options.height,
+            fps: options.fps,
+        };
+        let paths = record_demos(&options.work_dir.join("demos"), task, max_demos, format)?;
         let mut by_demos = BTreeMap::new();
         for &n in &options.demos {
             progress(&format!("{task}: learning from {n} demo(s)"));
-            let result = evaluate_count(options, task, &paths[..n], progress)?;
+            let result = evaluate_count(options, &fleet, task, &paths[..n], progress)?;
             by_demos.insert(n, result);
         }
         let success = by_demos.get(&max_demos).map_or(0.0, |r| r.success);

@@ -134,15 +134,7 @@ impl Bank {
         let hash = ContentHash::of_bytes(&body);
         let created = rows::to_i64("created_unix_ms", now_unix_ms)?;
 
-        let latest: Option<(u32, String)> = self
-            .conn
-            .query_row(
-                "SELECT version, content_hash FROM skills WHERE skill_id = ?1 \
-                 ORDER BY version DESC LIMIT 1",
-                [skill_id],
-                |r| Ok((r.get(0)?, r.get(1)?)),
-            )
-            .optional()?;
+        let latest = latest_version(&self.conn, skill_id)?;
         if let Some((version, stored)) = &latest
             && stored == hash.as_str()
         {
@@ -155,14 +147,7 @@ impl Bank {
             .conn
             .transaction_with_behavior(TransactionBehavior::Immediate)?;
         // Read again under the write lock: another writer may have inserted meanwhile.
-        let latest: Option<(u32, String)> = tx
-            .query_row(
-                "SELECT version, content_hash FROM skills WHERE skill_id = ?1 \
-                 ORDER BY version DESC LIMIT 1",
-                [skill_id],
-                |r| Ok((r.get(0)?, r.get(1)?)),
-            )
-            .optional()?;
+        let latest = latest_version(&tx, skill_id)?;
         if let Some((version, stored)) = &latest
             && stored == hash.as_str()
         {
@@ -456,4 +441,19 @@ pub(super) fn write_skill(
         )?;
     }
     Ok(())
+}
+
+/// The newest version of a skill and its content hash.
+fn latest_version(
+    conn: &rusqlite::Connection,
+    skill_id: &str,
+) -> Result<Option<(u32, String)>, BankError> {
+    Ok(conn
+        .query_row(
+            "SELECT version, content_hash FROM skills WHERE skill_id = ?1 \
+             ORDER BY version DESC LIMIT 1",
+            [skill_id],
+            |r| Ok((r.get(0)?, r.get(1)?)),
+        )
+        .optional()?)
 }
