@@ -9,7 +9,9 @@ use serde::{Deserialize, Serialize};
 use fmimic_cloud::grounding::{
     GroundingParams, ObjectModel, demo_metadata, demonstrator_entity, ground,
 };
-use fmimic_cloud::learner::{DemoInput, LearnedTask, LearnerParams, learn};
+use fmimic_cloud::learner::{
+    DemoInput, LearnedTask, LearnerParams, OpeningTrack, learn, read_opening_track,
+};
 use fmimic_shared::model::{GroundedDemo, Plan, SkillContent};
 use fmimic_shared::reasoner::Reasoner;
 
@@ -57,6 +59,8 @@ pub struct GroundedInput {
     pub demo: GroundedDemo,
     pub models: BTreeMap<String, ObjectModel>,
     pub hand: String,
+    /// The demonstrator's finger opening (gripper width channel or hand keypoints), if any.
+    pub opening: Option<OpeningTrack>,
     pub grounding_s: f64,
 }
 
@@ -80,10 +84,13 @@ pub fn ground_for_learning(
             .with_context(|| format!("{}: object model of {}", path.display(), object.name))?;
         models.insert(object.name.clone(), model);
     }
+    let opening = read_opening_track(path, &params.channels)
+        .with_context(|| format!("{}: finger opening", path.display()))?;
     Ok(GroundedInput {
         demo,
         models,
         hand,
+        opening,
         grounding_s: timings.total,
     })
 }
@@ -106,6 +113,7 @@ pub fn learn_demos(
             demo: &g.demo,
             models: &g.models,
             hand: &g.hand,
+            opening: g.opening.as_ref(),
         })
         .collect();
     let learned = learn(&inputs, reasoner, &LearnerParams::default())?;

@@ -65,6 +65,43 @@ fn a_pick_and_place_demo_becomes_a_grasp_and_a_placing_program() {
 }
 
 #[test]
+fn three_demos_of_a_pick_and_place_merge_into_one_placing_program() {
+    // Three demos put the fruit in different spots on the plate, the plate tracked each time
+    // from its own first frame: one program (with the free placement offset) must reproduce
+    // every demo on its own objects within the 5 mm, at most one demo an outlier.
+    let demos: Vec<_> = (0..3).map(|s| record("put_fruit_on_plate", s)).collect();
+    let (learned, summary) =
+        fmimic::learn::learn_demos(&demos, None, &OfflineReasoner::default()).unwrap();
+    eprintln!("{summary:#?}");
+    let place = learned
+        .skills
+        .iter()
+        .find(|s| s.content.phase == Phase::Manipulation)
+        .expect("a placing skill");
+    assert!(
+        place.content.program.is_some(),
+        "{:?}",
+        place.content.program_error
+    );
+    assert_eq!(place.demos_used + place.outlier_demos.len(), 3);
+    assert_eq!(place.reproduction_errors_m.len(), 3);
+    assert!(place.outlier_demos.len() <= 1, "{:?}", place.outlier_demos);
+    for (i, e) in place.reproduction_errors_m.iter().enumerate() {
+        if !place.outlier_demos.contains(&i) {
+            assert!(
+                *e <= 0.005,
+                "demo {}: reproduction {:.1} mm",
+                i + 1,
+                e * 1e3
+            );
+        }
+    }
+    for d in &demos {
+        std::fs::remove_file(d).ok();
+    }
+}
+
+#[test]
 fn a_learned_task_replays_through_the_bridge_on_new_seeds() {
     let python = std::env::var("FMIMIC_PYTHON").unwrap_or_else(|_| "python3".into());
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));

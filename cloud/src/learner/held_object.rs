@@ -7,14 +7,17 @@
 //!   track is what the robot will follow, and a tracked rotation of a held ball or plate says
 //!   nothing;
 //! - the segments that hold an object (its grasp, a manipulation with it as the tool) end at
-//!   the release — the last frame at which the object still moves with the gripper. What the
-//!   gripper does after letting go (backing off, lifting away) is no part of the skill, and a
-//!   grasp's t_e before the release (the contact marker lost the moving object) cuts none of the
-//!   motion off.
+//!   the release — the last frame before the fingers open ([`OpeningTrack::release_after`]),
+//!   or, in a recording without the opening, the last frame at which the object still moves
+//!   with the gripper. What the gripper does after letting go (backing off, lifting away) is
+//!   no part of the skill, and a grasp's t_e before the release (the contact marker lost the
+//!   moving object) cuts none of the motion off. The tracked object is a late sign of the
+//!   release: a tracker the fingers drag along follows them into the retreat.
 
 use fmimic_shared::model::{GroundedDemo, Phase, Symmetry};
 
 use super::LearnError;
+use super::hand_opening::OpeningTrack;
 use super::keypoint_waypoint_extraction::{ExtractionParams, SegmentView, grasp_interaction};
 use super::object_symmetry::canonical_tracks;
 
@@ -33,10 +36,12 @@ pub fn prepare_demo(
     demo_index: usize,
     demo: &GroundedDemo,
     hand: &str,
+    opening: Option<&OpeningTrack>,
     symmetric: &[(String, Symmetry)],
+    flips: &[(String, nalgebra::Isometry3<f64>)],
     params: &ExtractionParams,
 ) -> Result<GroundedDemo, LearnError> {
-    let mut out = canonical_tracks(demo, symmetric);
+    let mut out = canonical_tracks(demo, symmetric, flips);
     let mut holds = Vec::new();
     for (k, segment) in out.segments.iter().enumerate() {
         if segment.phase != Phase::Grasp || segment.slave != hand {
@@ -73,6 +78,10 @@ pub fn prepare_demo(
                     break;
                 }
             }
+        }
+        // The fingers opening is the release itself; the divergence is its sign without them.
+        if let Some(opened) = opening.and_then(|o| o.release_after(grasp.frame)) {
+            release = opened;
         }
         // Only an object carried further than γ is held (a pressed button is not).
         let moved = match (object.at(grasp.frame), object.at(release)) {

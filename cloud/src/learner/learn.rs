@@ -7,6 +7,8 @@
 use std::collections::BTreeMap;
 use std::time::Instant;
 
+use nalgebra::Isometry3;
+
 use fmimic_shared::model::{
     GroundedDemo, KeypointFrame, ObjectMesh, ObjectProperties, Phase, Plan, Segment, SkillContent,
     Symmetry,
@@ -17,6 +19,7 @@ use fmimic_shared::validate::Validate;
 use super::LearnError;
 use super::grasp_constraints::grasp_region;
 use super::grasp_opening::grasp_opening_m;
+use super::hand_opening::OpeningTrack;
 use super::held_object::prepare_demo;
 use super::keypoint_waypoint_extraction::{
     ExtractionParams, GraspInteraction, SegmentView, grasp_interaction, held_motion,
@@ -26,7 +29,7 @@ use super::manipulation_constraints::{
     ManipulationDemo, ProgramCheckParams, learn_manipulation_constraints,
 };
 use super::object_properties::{gripper_properties, properties};
-use super::object_symmetry::model_symmetry;
+use super::object_symmetry::{model_flip, model_symmetry};
 use crate::grounding::ObjectModel;
 use crate::reasoner::offline::{mentions, release_gap_frames};
 
@@ -43,6 +46,9 @@ pub struct DemoInput<'a> {
     pub models: &'a BTreeMap<String, ObjectModel>,
     /// The demonstrator entity (`gripper`, `hand`).
     pub hand: &'a str,
+    /// The demonstrator's finger opening, when the recording gives it: held objects are let
+    /// go where the fingers open.
+    pub opening: Option<&'a OpeningTrack>,
 }
 
 /// A learned skill, before the bank gives it a version.
@@ -158,6 +164,14 @@ fn symmetries(models: &BTreeMap<String, ObjectModel>) -> Vec<(String, Symmetry)>
         .collect()
 }
 
+/// The models among a demo's that may be tracked upside down, with their flip.
+fn flips(models: &BTreeMap<String, ObjectModel>) -> Vec<(String, Isometry3<f64>)> {
+    models
+        .iter()
+        .filter_map(|(name, m)| model_flip(&m.points_in_object).map(|f| (name.clone(), f)))
+        .collect()
+}
+
 pub fn learn(
     demos: &[DemoInput<'_>],
     reasoner: &dyn Reasoner,
@@ -166,11 +180,14 @@ pub fn learn(
     let started = Instant::now();
     let symmetric: Vec<Vec<(String, Symmetry)>> =
         demos.iter().map(|d| symmetries(d.models)).collect();
+    let flips: Vec<Vec<(String, Isometry3<f64>)>> = demos.iter().map(|d| flips(d.models)).collect();
     let prepared: Vec<GroundedDemo> = demos
         .iter()
-        .zip(&symmetric)
+        .zip(symmetric.iter().zip(&flips))
         .enumerate()
-        .map(|(i, (d, s))| prepare_demo(i, d.demo, d.hand, s, &params.extraction))
+        .map(|(i, (d, (s, f)))| {
+            prepare_demo(i, d.demo, d.hand, d.opening, s, f, &params.extraction)
+        })
         .collect::<Result<_, _>>()?;
     let inputs: Vec<DemoInput<'_>> = demos
         .iter()

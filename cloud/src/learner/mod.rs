@@ -7,6 +7,7 @@ pub mod constrained_motion;
 mod error;
 pub mod grasp_constraints;
 pub mod grasp_opening;
+pub mod hand_opening;
 mod held_object;
 pub mod keypoint_waypoint_extraction;
 mod learn;
@@ -16,6 +17,7 @@ pub mod object_symmetry;
 
 pub use error::LearnError;
 pub use grasp_constraints::grasp_region;
+pub use hand_opening::{OpeningTrack, read_opening_track};
 pub use keypoint_waypoint_extraction::{
     ExtractionParams, GraspInteraction, ManipulationInteraction, SegmentView,
 };

@@ -1,12 +1,23 @@
 //! Which object models are rotationally symmetric (their tracked rotation about the axis is
 //! arbitrary, so keypoint frames on them go in the canonical frame, `canonical_pose`), and the
 //! tracks of a demo with such objects' poses made canonical.
+//!
+//! A model that a half-turn about a horizontal axis nearly keeps (a plate with a low rim, a
+//! coin: [`model_flip`]) may be tracked upside down — the depth image cannot tell the two fits
+//! apart — and its canonical frame with it: a keypoint frame on a plate's underside and an
+//! approach from below. Such a track is pinned upright: when the object's z points down in the
+//! world (away from up, towards the table) on the first frame, where it rests, the whole track
+//! is half-turned. The decision is taken once, so a plate the demo itself turns over keeps its
+//! motion. The edge's perceived poses of resting objects are upright, so both sides agree.
 
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 
 use fmimic_shared::geometry::{KdTree3, PointCloud};
 use fmimic_shared::model::{GroundedDemo, Symmetry, canonical_pose};
 
+/// A half-turn that moves a model's samples at most this far from the model (the
+/// `SYMMETRY_QUANTILE` of the distances) gives a fit a tracker cannot tell apart (m).
+const FLIP_AMBIGUITY_M: f64 = 0.01;
 /// Test rotations (rad): none a multiple of 90° (a cube is no cylinder) nor of 60°.
 const TEST_ANGLES_RAD: [f64; 3] = [0.35, 0.87, 1.92];
 /// A rotated model must lie this close to the model (the `SYMMETRY_QUANTILE` of its samples'
@@ -77,6 +88,26 @@ pub fn model_symmetry(model: &PointCloud) -> Option<Symmetry> {
     }
 }
 
+/// The half-turn about the x axis through the centre of the model's bounding box,
+/// `object_from_flipped`, when it nearly keeps the model (within `FLIP_AMBIGUITY_M`).
+pub fn model_flip(model: &PointCloud) -> Option<Isometry3<f64>> {
+    let points = &model.points;
+    let tree = KdTree3::new(points).ok()?;
+    let (lo, hi) = model.bounds()?;
+    let centre = Point3::from((lo.coords + hi.coords) / 2.0);
+    let half_turn = UnitQuaternion::from_scaled_axis(Vector3::x() * std::f64::consts::PI);
+    (rotated_distance(&tree, points, &centre, &half_turn) <= FLIP_AMBIGUITY_M).then(|| {
+        Translation3::from(centre.coords)
+            * Isometry3::from_parts(Translation3::identity(), half_turn)
+            * Translation3::from(-centre.coords)
+    })
+}
+
+/// Whether the object's z axis points away from `up` (both in the world frame).
+pub fn upside_down(world_from_object: &Isometry3<f64>, up: &Vector3<f64>) -> bool {
+    (world_from_object.rotation * Vector3::z()).dot(up) < 0.0
+}
+
 /// The 23 rotations other than the identity that map the coordinate axes onto themselves.
 fn axis_turns() -> impl Iterator<Item = UnitQuaternion<f64>> {
     let axes: [Vector3<f64>; 6] = [
@@ -106,17 +137,44 @@ fn axis_turns() -> impl Iterator<Item = UnitQuaternion<f64>> {
 }
 
 /// `demo` with the tracked poses of the `symmetric` objects replaced by their canonical frames
-/// (in the world frame when the demo has one, else in the camera frame).
-pub fn canonical_tracks(demo: &GroundedDemo, symmetric: &[(String, Symmetry)]) -> GroundedDemo {
+/// (in the world frame when the demo has one, else in the camera frame), and those of the
+/// objects with a flip (`object_from_flipped`, [`model_flip`]) tracked upside down turned
+/// upright ([`upside_down`]). Without a world frame, up is the camera's up (−y: image rows grow
+/// downwards).
+pub fn canonical_tracks(
+    demo: &GroundedDemo,
+    symmetric: &[(String, Symmetry)],
+    flips: &[(String, Isometry3<f64>)],
+) -> GroundedDemo {
     let mut out = demo.clone();
     let world_from_camera = demo.world_from_camera.unwrap_or_else(Isometry3::identity);
+    let up = if demo.world_from_camera.is_some() {
+        Vector3::z()
+    } else {
+        -Vector3::y()
+    };
     for track in &mut out.tracks {
-        let Some((_, symmetry)) = symmetric.iter().find(|(n, _)| *n == track.name) else {
-            continue;
+        let symmetry = symmetric
+            .iter()
+            .find(|(n, _)| *n == track.name)
+            .map(|(_, s)| s);
+        let flip = flips.iter().find(|(n, _)| *n == track.name).map(|(_, f)| f);
+        let resting = track
+            .poses_in_camera
+            .first()
+            .map(|p| world_from_camera * p.pose);
+        let object_from_tracked = match (flip, resting) {
+            (Some(flip), Some(r)) if upside_down(&r, &up) => *flip,
+            _ => Isometry3::identity(),
         };
+        if symmetry.is_none() && object_from_tracked == Isometry3::identity() {
+            continue;
+        }
         for p in &mut track.poses_in_camera {
-            p.pose = world_from_camera.inverse()
-                * canonical_pose(&(world_from_camera * p.pose), symmetry);
+            let world_from_object = world_from_camera * p.pose * object_from_tracked;
+            let canonical =
+                symmetry.map_or(world_from_object, |s| canonical_pose(&world_from_object, s));
+            p.pose = world_from_camera.inverse() * canonical;
         }
     }
     out
@@ -192,5 +250,59 @@ mod tests {
             Some(Symmetry::Finite { rotations_xyzw }) => assert_eq!(rotations_xyzw.len(), 3),
             other => panic!("a brick has 3 half-turn symmetries, found {other:?}"),
         }
+    }
+
+    /// A disc of radius `r` and height `h` standing on its origin, with its top cap (`top`) or
+    /// without (a cup's wall and bottom).
+    fn disc(r: f64, h: f64, top: bool) -> Vec<Point3<f64>> {
+        golden(6000)
+            .enumerate()
+            .filter_map(|(i, (u, v))| {
+                let th = u * std::f64::consts::TAU;
+                match i % 3 {
+                    0 => Some(Point3::new(r * th.cos(), r * th.sin(), h * v)),
+                    1 => Some(Point3::new(
+                        r * v.sqrt() * th.cos(),
+                        r * v.sqrt() * th.sin(),
+                        0.0,
+                    )),
+                    _ => top
+                        .then(|| Point3::new(r * v.sqrt() * th.cos(), r * v.sqrt() * th.sin(), h)),
+                }
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_plate_tracked_upside_down_is_turned_upright() {
+        // A plate 8 mm thick with an 8 mm rim: a half-turn keeps it within the ambiguity.
+        let mut points = disc(0.09, 0.008, true);
+        points.extend(
+            disc(0.006, 0.008, false)
+                .iter()
+                .filter(|p| p.z > 0.0)
+                .map(|p| Point3::new(p.x + 0.084, p.y, p.z + 0.008)),
+        );
+        let plate = model(disc(0.09, 0.016, true));
+        let flip = model_flip(&plate).expect("a closed disc flips onto itself");
+        // The flip turns about the disc's mid-height: the origin goes to the top face.
+        assert!((flip.translation.vector - Vector3::new(0.0, 0.0, 0.016)).norm() < 1e-3);
+        assert!(
+            model_flip(&model(points)).is_some(),
+            "a plate with a rim nearly flips"
+        );
+        assert!(
+            model_flip(&model(disc(0.04, 0.1, false))).is_none(),
+            "a cup does not flip"
+        );
+        // The plate's true pose, and the tracker's upside-down fit of it (origin on the top).
+        let world_from_plate = Isometry3::translation(0.4, -0.1, 0.0);
+        let tracked = world_from_plate * flip.inverse();
+        let up = Vector3::z();
+        assert!(upside_down(&tracked, &up) && !upside_down(&world_from_plate, &up));
+        let pinned = canonical_pose(&(tracked * flip), &Symmetry::AboutZ);
+        let canonical = canonical_pose(&world_from_plate, &Symmetry::AboutZ);
+        assert!(pinned.rotation.angle_to(&canonical.rotation) < 1e-9);
+        assert!((pinned.translation.vector - canonical.translation.vector).norm() < 1e-9);
     }
 }
