@@ -74,12 +74,16 @@ pub fn object_frame_motion(
 }
 
 /// A program that makes M(t) turned into one that makes χ(t) for the grasp it is given as
-/// `master_keypoint` (object_from_grasp).
+/// `master_keypoint` (object_from_grasp). M was fitted in the object frame itself, so the
+/// program that makes it sees the identity as its `master_keypoint` (a scaled path maps it
+/// into the master's bounding box).
 pub fn held_program(source: &str) -> String {
     format!(
         "// the motion M(t) of the object frame, turned into the grasp frame: χ = g⁻¹ · M · g\n\
-         let motion = {{\n{source}}};\n\
          let g = master_keypoint;\n\
+         let motion = {{\n\
+         let master_keypoint = pose(0.0, 0.0, 0.0);\n\
+         {source}}};\n\
          let g_inv = g.inverse();\n\
          let chi = [];\n\
          for w in motion {{\n\
@@ -152,5 +156,51 @@ mod tests {
                 .norm()
                 < 1e-9
         );
+    }
+
+    #[test]
+    fn a_held_program_fitted_in_the_object_frame_sees_no_grasp_inside() {
+        // Regression (1-demo press_button, take_lid_off_saucepan: scaled path fitted at 0 mm,
+        // replayed 30–150 mm off): the motion is fitted with master_keypoint = identity, so it
+        // must run with it too; the grasp only turns its result.
+        use fmimic_shared::model::{ObjectProperties, ProgramLanguage, SkillProgram};
+        use fmimic_shared::program::{ProgramInputs, ProgramLimits, run_program};
+        let props = |name: &str| ObjectProperties {
+            name: name.into(),
+            category: name.into(),
+            bbox_size_m: [0.1, 0.1, 0.05],
+            object_from_bbox: Isometry3::identity(),
+            mesh: None,
+        };
+        let grasp = Isometry3::translation(0.05, 0.0, 0.09)
+            * UnitQuaternion::from_euler_angles(std::f64::consts::PI, 0.0, 0.0);
+        // M(t): the object frame's own keypoint, moved 0.1 m along object +x.
+        let motion = "let out = []; out.push(waypoint(0.0, master_keypoint)); \
+                      out.push(waypoint(1.0, pose(0.1, 0.0, 0.0) * master_keypoint)); out";
+        let program = SkillProgram {
+            language: ProgramLanguage::Rhai,
+            source: held_program(motion),
+            family: "test".into(),
+        };
+        let inputs = ProgramInputs {
+            master: props("drawer"),
+            slave: props("gripper"),
+            master_keypoint: grasp,
+            slave_keypoint: Isometry3::identity(),
+            params: Default::default(),
+        };
+        let chi = run_program(&program, &inputs, &ProgramLimits::default()).unwrap();
+        assert_eq!(chi.len(), 2);
+        assert!(
+            chi[0]
+                .master_keypoint_from_slave_keypoint
+                .translation
+                .vector
+                .norm()
+                < 1e-9
+        );
+        let want = grasp.inverse() * Isometry3::translation(0.1, 0.0, 0.0) * grasp;
+        let got = chi[1].master_keypoint_from_slave_keypoint;
+        assert!((got.translation.vector - want.translation.vector).norm() < 1e-9);
     }
 }
