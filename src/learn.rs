@@ -9,7 +9,9 @@ use serde::{Deserialize, Serialize};
 use fmimic_cloud::grounding::{
     GroundingParams, ObjectModel, demo_metadata, demonstrator_entity, ground,
 };
-use fmimic_cloud::learner::{DemoInput, LearnedTask, LearnerParams, learn};
+use fmimic_cloud::learner::{
+    DemoInput, LearnedTask, LearnerParams, OpeningTrack, learn, read_opening_track,
+};
 use fmimic_shared::model::{GroundedDemo, Plan, SkillContent};
 use fmimic_shared::reasoner::Reasoner;
 
@@ -31,6 +33,15 @@ pub struct SkillSummary {
     pub program_error: Option<String>,
     pub grasp_regions: usize,
     pub demos_used: usize,
+    /// The worst demo's reproduction error among those the program reproduces (mm).
+    #[serde(default)]
+    pub reproduction_worst_mm: Option<f64>,
+    /// Each demo's reproduction error (mm), outliers included.
+    #[serde(default)]
+    pub reproduction_per_demo_mm: Vec<f64>,
+    /// Demos (1-based) the program does not reproduce, left out by the consensus.
+    #[serde(default)]
+    pub outlier_demos: Vec<usize>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -48,6 +59,8 @@ pub struct GroundedInput {
     pub demo: GroundedDemo,
     pub models: BTreeMap<String, ObjectModel>,
     pub hand: String,
+    /// The demonstrator's finger opening (gripper width channel or hand keypoints), if any.
+    pub opening: Option<OpeningTrack>,
     pub grounding_s: f64,
 }
 
@@ -71,10 +84,13 @@ pub fn ground_for_learning(
             .with_context(|| format!("{}: object model of {}", path.display(), object.name))?;
         models.insert(object.name.clone(), model);
     }
+    let opening = read_opening_track(path, &params.channels)
+        .with_context(|| format!("{}: finger opening", path.display()))?;
     Ok(GroundedInput {
         demo,
         models,
         hand,
+        opening,
         grounding_s: timings.total,
     })
 }
@@ -97,6 +113,7 @@ pub fn learn_demos(
             demo: &g.demo,
             models: &g.models,
             hand: &g.hand,
+            opening: g.opening.as_ref(),
         })
         .collect();
     let learned = learn(&inputs, reasoner, &LearnerParams::default())?;
@@ -122,6 +139,15 @@ pub fn learn_demos(
                 program_error: s.content.program_error.clone(),
                 grasp_regions: s.content.grasp_regions.len(),
                 demos_used: s.demos_used,
+                reproduction_worst_mm: s
+                    .reproduction_errors_m
+                    .iter()
+                    .enumerate()
+                    .filter(|(i, _)| !s.outlier_demos.contains(i))
+                    .map(|(_, e)| e * 1e3)
+                    .reduce(f64::max),
+                reproduction_per_demo_mm: s.reproduction_errors_m.iter().map(|e| e * 1e3).collect(),
+                outlier_demos: s.outlier_demos.iter().map(|i| i + 1).collect(),
             })
             .collect(),
         timing_s,
@@ -133,7 +159,15 @@ pub fn print_summary(summary: &LearnSummary) {
     println!("{} — {} demo(s)", summary.task_text, summary.demos);
     for s in &summary.skills {
         let detail = match (&s.family, s.reproduction_error_mm, &s.program_error) {
-            (Some(f), Some(e), _) => format!("{f}, reproduction {e:.2} mm"),
+            (Some(f), Some(e), _) => {
+                let worst = s.reproduction_worst_mm.unwrap_or(e);
+                let outliers = if s.outlier_demos.is_empty() {
+                    String::new()
+                } else {
+                    format!(", outlier demos {:?}", s.outlier_demos)
+                };
+                format!("{f}, reproduction mean {e:.2} / worst {worst:.2} mm{outliers}")
+            }
             (_, _, Some(err)) => format!("no program: {err}"),
             _ => format!("{} grasp region(s)", s.grasp_regions),
         };
