@@ -73,6 +73,7 @@ pub fn run(data_dir: &Path, args: &LearnBenchArgs) -> Result<Vec<LearnBenchRow>>
             demo: &grounded.demo,
             models: &grounded.models,
             hand: &grounded.hand,
+            opening: grounded.opening.as_ref(),
         };
         let mut times = Vec::with_capacity(args.runs.max(1));
         let mut skills = 0;

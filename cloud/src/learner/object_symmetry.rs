@@ -114,7 +114,7 @@ pub fn model_flip(model: &PointCloud) -> Option<Isometry3<f64>> {
     let (lo, hi) = model.bounds()?;
     let centre = Point3::from((lo.coords + hi.coords) / 2.0);
     let half_turn = UnitQuaternion::from_scaled_axis(Vector3::x() * std::f64::consts::PI);
-    (rotated_distance(&tree, points, &centre, &half_turn) <= FLIP_AMBIGUITY_M).then(|| {
+    maps_onto_model(&tree, points, &centre, &half_turn, FLIP_AMBIGUITY_M).then(|| {
         Translation3::from(centre.coords)
             * Isometry3::from_parts(Translation3::identity(), half_turn)
             * Translation3::from(-centre.coords)
