@@ -53,9 +53,12 @@ fn edges_run_without_the_cloud_and_deliver_every_report_once_after_it_restarts()
     let _bridges: Vec<Proc> = robots.iter().map(|r| bridge(&dir, r, port)).collect();
     let mut edges: Vec<Proc> = robots.iter().map(|r| edge(&dir, &data, r, port)).collect();
     for r in robots {
+        // The skills and their task's plan: the executor plans from the cached plan.
         wait_for(&format!("{r} synced"), Duration::from_secs(20), || {
-            let n = edge_cache(&data, r)?.published_skills().ok()?.len();
-            (n == skills.len()).then_some(())
+            let cache = edge_cache(&data, r)?;
+            let n = cache.published_skills().ok()?.len();
+            let plans = cache.plans().ok()?.len();
+            (n == skills.len() && plans >= 1).then_some(())
         });
     }
 

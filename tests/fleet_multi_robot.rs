@@ -78,6 +78,12 @@ fn a_skill_learned_once_reaches_every_edge_and_runs_on_every_robot() {
         *worst < Duration::from_secs(1),
         "a published skill must be in every edge's cache within 1 s, took {worst:?}"
     );
+    // The task's plan follows the skills (the edge refreshes its plans on a new skill).
+    for r in ROBOTS {
+        wait_for(&format!("{r}'s plans"), Duration::from_secs(10), || {
+            (edge_cache(&data, r)?.plans().ok()?.len() >= 1).then_some(())
+        });
+    }
 
     // Run the task on every robot, each on a fresh seed.
     let session = client_session(port);
