@@ -57,8 +57,8 @@ fn edges_run_without_the_cloud_and_deliver_every_report_once_after_it_restarts()
         wait_for(&format!("{r} synced"), Duration::from_secs(20), || {
             let cache = edge_cache(&data, r)?;
             let n = cache.published_skills().ok()?.len();
-            let plans = cache.plans().ok()?.len();
-            (n == skills.len() && plans >= 1).then_some(())
+            let has_plan = !cache.plans().ok()?.is_empty();
+            (n == skills.len() && has_plan).then_some(())
         });
     }
 

@@ -81,7 +81,7 @@ fn a_skill_learned_once_reaches_every_edge_and_runs_on_every_robot() {
     // The task's plan follows the skills (the edge refreshes its plans on a new skill).
     for r in ROBOTS {
         wait_for(&format!("{r}'s plans"), Duration::from_secs(10), || {
-            (edge_cache(&data, r)?.plans().ok()?.len() >= 1).then_some(())
+            (!edge_cache(&data, r)?.plans().ok()?.is_empty()).then_some(())
         });
     }
 
