@@ -23,12 +23,12 @@ use serde::Serialize;
 
 use fmimic_cloud::reasoner::OfflineReasoner;
 use fmimic_edge::robot::Variant;
-use fmimic_shared::model::{RunOutcome, ValidationSummary};
+use fmimic_shared::model::ValidationSummary;
 use fmimic_shared::protocol::{RunResult, SimScene};
 
 use crate::eval::{DemoFormat, record_demos};
 use crate::learn::learn_demos;
-use crate::local_fleet::{LocalFleet, LocalFleetOptions};
+use crate::local_fleet::{LocalFleet, LocalFleetOptions, RunRow};
 use crate::validate::{ValidationOptions, record_validation, run_validation, validation_source};
 
 pub use crate::tracking_report::{ObjectReport, track_objects};
@@ -76,16 +76,6 @@ impl Default for DemoOptions {
             },
         }
     }
-}
-
-/// One run on the fleet.
-#[derive(Debug, Clone, Serialize)]
-pub struct RunRow {
-    pub seed: u64,
-    pub success: bool,
-    pub error: Option<String>,
-    pub corrections: u32,
-    pub duration_s: f64,
 }
 
 /// One task's line of the table.
@@ -210,30 +200,12 @@ fn run_task_on_fleet(
         };
         let t0 = Instant::now();
         let result = fleet.run(&row.instruction, scene, 300.0)?;
-        let run = match result {
-            RunResult::Report(report) => {
-                for (step, s) in &report.step_timings_s {
-                    timings.entry(step.clone()).or_default().push(*s);
-                }
-                RunRow {
-                    seed,
-                    success: report.outcome == RunOutcome::Success,
-                    error: match &report.outcome {
-                        RunOutcome::Success => None,
-                        RunOutcome::Failure { reason } => Some(reason.clone()),
-                    },
-                    corrections: report.subtasks.iter().map(|s| s.corrections).sum(),
-                    duration_s: report.duration_s,
-                }
+        if let RunResult::Report(report) = &result {
+            for (step, s) in &report.step_timings_s {
+                timings.entry(step.clone()).or_default().push(*s);
             }
-            RunResult::Refused { reason } => RunRow {
-                seed,
-                success: false,
-                error: Some(format!("refused: {reason}")),
-                corrections: 0,
-                duration_s: t0.elapsed().as_secs_f64(),
-            },
-        };
+        }
+        let run = RunRow::new(seed, &result, t0.elapsed().as_secs_f64());
         progress(&format!(
             "{task}: run on seed {seed} through the edge: {}",
             if run.success {

@@ -21,11 +21,11 @@ use serde::Serialize;
 use fmimic_cloud::learner::LearnedTask;
 use fmimic_cloud::service::publish_without_validation;
 use fmimic_edge::robot::Variant;
-use fmimic_shared::model::{RunOutcome, SkillStatus};
-use fmimic_shared::protocol::{RunResult, SimScene};
+use fmimic_shared::model::SkillStatus;
+use fmimic_shared::protocol::SimScene;
 
 use crate::learn::learn_demos;
-use crate::local_fleet::{LocalFleet, LocalFleetOptions};
+use crate::local_fleet::{LocalFleet, LocalFleetOptions, RunRow};
 use crate::sim::{RecordRequest, record};
 
 #[derive(Debug, Clone)]
@@ -47,20 +47,10 @@ pub struct EvalOptions {
 }
 
 #[derive(Debug, Clone, Serialize)]
-pub struct Episode {
-    pub seed: u64,
-    pub success: bool,
-    /// Why the run or the episode failed, when it did.
-    pub error: Option<String>,
-    pub corrections: u32,
-    pub duration_s: f64,
-}
-
-#[derive(Debug, Clone, Serialize)]
 pub struct DemoCountResult {
     pub demos: usize,
     pub success: f64,
-    pub episodes: Vec<Episode>,
+    pub episodes: Vec<RunRow>,
     /// Learning failures are reported instead of episodes.
     pub learn_error: Option<String>,
     /// Mean reproduction error of the accepted programs (mm), per skill id.
@@ -233,25 +223,8 @@ fn evaluate_count(
             seed,
         };
         let t0 = Instant::now();
-        let episode = match fleet.run(&learned.plan.task_text, scene, 600.0)? {
-            RunResult::Report(report) => Episode {
-                seed,
-                success: report.outcome == RunOutcome::Success,
-                error: match &report.outcome {
-                    RunOutcome::Success => None,
-                    RunOutcome::Failure { reason } => Some(reason.clone()),
-                },
-                corrections: report.subtasks.iter().map(|s| s.corrections).sum(),
-                duration_s: t0.elapsed().as_secs_f64(),
-            },
-            RunResult::Refused { reason } => Episode {
-                seed,
-                success: false,
-                error: Some(format!("the edge refused the run: {reason}")),
-                corrections: 0,
-                duration_s: t0.elapsed().as_secs_f64(),
-            },
-        };
+        let result = fleet.run(&learned.plan.task_text, scene, 600.0)?;
+        let episode = RunRow::new(seed, &result, t0.elapsed().as_secs_f64());
         progress(&format!(
             "{task} ({} demos) seed {seed}: {}",
             demos.len(),

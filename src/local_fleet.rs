@@ -16,8 +16,10 @@ use fmimic_cloud::reasoner::OfflineReasoner;
 use fmimic_cloud::service::{CloudOptions, CloudService};
 use fmimic_edge::agent::{EdgeAgent, EdgeOptions, ExecutorRunner};
 use fmimic_edge::executor::ExecutorParams;
+use fmimic_shared::model::RunOutcome;
 use fmimic_shared::protocol::{Keys, RunRequest, RunResult, SimScene};
 use fmimic_shared::validate::SCHEMA_VERSION;
+use serde::Serialize;
 use zenoh::Wait;
 
 use crate::fleet_cli::request_run;
@@ -263,6 +265,44 @@ impl Drop for LocalFleet {
         }
         if let Some(cloud) = self.cloud.take() {
             cloud.stop();
+        }
+    }
+}
+
+/// One run asked of the edge, as a row of a table (`fmimic demo`, `fmimic eval`).
+#[derive(Debug, Clone, Serialize)]
+pub struct RunRow {
+    pub seed: u64,
+    pub success: bool,
+    /// Why the run failed or was refused, when it did not succeed.
+    pub error: Option<String>,
+    /// Corrections over all subtasks.
+    pub corrections: u32,
+    /// The run's own duration from its report; the time the request took when refused.
+    pub duration_s: f64,
+}
+
+impl RunRow {
+    /// The row of `result`, a run on scene seed `seed` that took `elapsed_s` to answer.
+    pub fn new(seed: u64, result: &RunResult, elapsed_s: f64) -> Self {
+        match result {
+            RunResult::Report(report) => Self {
+                seed,
+                success: report.outcome == RunOutcome::Success,
+                error: match &report.outcome {
+                    RunOutcome::Success => None,
+                    RunOutcome::Failure { reason } => Some(reason.clone()),
+                },
+                corrections: report.subtasks.iter().map(|s| s.corrections).sum(),
+                duration_s: report.duration_s,
+            },
+            RunResult::Refused { reason } => Self {
+                seed,
+                success: false,
+                error: Some(format!("the edge refused the run: {reason}")),
+                corrections: 0,
+                duration_s: elapsed_s,
+            },
         }
     }
 }

@@ -216,9 +216,16 @@ impl SkillCache {
     }
 
     pub fn plans(&self) -> Result<Vec<Plan>, AgentError> {
-        let mut stmt = self
-            .conn
-            .prepare_cached("SELECT plan_id, body FROM plans ORDER BY plan_id")?;
+        self.decoded_rows("SELECT plan_id, body FROM plans ORDER BY plan_id", "plan")
+    }
+
+    /// Every row of `sql` (an id and a CBOR body), decoded; `what` names the rows in errors.
+    fn decoded_rows<T: fmimic_shared::protocol::Message>(
+        &self,
+        sql: &str,
+        what: &str,
+    ) -> Result<Vec<T>, AgentError> {
+        let mut stmt = self.conn.prepare_cached(sql)?;
         let rows = stmt
             .query_map([], |r| {
                 Ok((r.get::<_, String>(0)?, r.get::<_, Vec<u8>>(1)?))
@@ -227,7 +234,7 @@ impl SkillCache {
         rows.into_iter()
             .map(|(id, body)| {
                 decode(&body).map_err(|e| AgentError::CorruptCache {
-                    what: format!("plan {id}"),
+                    what: format!("{what} {id}"),
                     reason: e.to_string(),
                 })
             })
@@ -250,22 +257,10 @@ impl SkillCache {
 
     /// Queued reports, oldest first.
     pub fn outbox(&self) -> Result<Vec<RunReport>, AgentError> {
-        let mut stmt = self
-            .conn
-            .prepare_cached("SELECT run_id, body FROM outbox ORDER BY queued_unix_ms, run_id")?;
-        let rows = stmt
-            .query_map([], |r| {
-                Ok((r.get::<_, String>(0)?, r.get::<_, Vec<u8>>(1)?))
-            })?
-            .collect::<Result<Vec<_>, _>>()?;
-        rows.into_iter()
-            .map(|(id, body)| {
-                decode(&body).map_err(|e| AgentError::CorruptCache {
-                    what: format!("outbox report {id}"),
-                    reason: e.to_string(),
-                })
-            })
-            .collect()
+        self.decoded_rows(
+            "SELECT run_id, body FROM outbox ORDER BY queued_unix_ms, run_id",
+            "outbox report",
+        )
     }
 
     /// Removes a report the cloud acknowledged.

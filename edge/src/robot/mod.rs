@@ -7,6 +7,8 @@ mod stdio_robot;
 use nalgebra::{Isometry3, Vector3};
 use thiserror::Error;
 
+use fmimic_shared::protocol::messages::robot::RobotResponse;
+
 pub use fmimic_shared::protocol::messages::robot::{
     ErrorCode, GripperState, Observation, ObservedObject, RemoteError, Variant,
 };
@@ -75,6 +77,65 @@ pub trait Robot: Send {
     fn set_gripper(&mut self, width_m: f64, max_force_n: f64) -> Result<Motion, RobotError>;
     /// The task's success predicate (a sim bridge only: ground truth for evaluation).
     fn query_success(&mut self) -> Result<bool, RobotError>;
+}
+
+/// The reply to a command that answers with an observation (reset, observe).
+pub(crate) fn expect_observation(
+    robot: &str,
+    command: &'static str,
+    response: RobotResponse,
+) -> Result<Observation, RobotError> {
+    match response {
+        RobotResponse::Observation(o) => Ok(o),
+        other => Err(unexpected_reply(robot, command, &other)),
+    }
+}
+
+/// The reply to a motion command (move_to, move_until_contact, set_gripper).
+pub(crate) fn expect_motion(
+    robot: &str,
+    command: &'static str,
+    response: RobotResponse,
+) -> Result<Motion, RobotError> {
+    match response {
+        RobotResponse::Motion {
+            reached,
+            in_contact,
+            observation,
+        } => Ok(Motion {
+            reached,
+            in_contact,
+            observation,
+        }),
+        other => Err(unexpected_reply(robot, command, &other)),
+    }
+}
+
+/// The reply to query_success.
+pub(crate) fn expect_success(
+    robot: &str,
+    command: &'static str,
+    response: RobotResponse,
+) -> Result<bool, RobotError> {
+    match response {
+        RobotResponse::Success { success } => Ok(success),
+        other => Err(unexpected_reply(robot, command, &other)),
+    }
+}
+
+/// A well-formed reply of the wrong kind for its command.
+fn unexpected_reply(robot: &str, command: &'static str, response: &RobotResponse) -> RobotError {
+    let kind = match response {
+        RobotResponse::Observation(_) => "an observation",
+        RobotResponse::Motion { .. } => "a motion",
+        RobotResponse::Success { .. } => "a success answer",
+        RobotResponse::Error(_) => "an error",
+    };
+    RobotError::BadReply {
+        robot: robot.to_owned(),
+        command,
+        reason: format!("{kind} does not answer {command}"),
+    }
 }
 
 mod zenoh_robot;

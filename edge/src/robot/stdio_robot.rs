@@ -149,10 +149,8 @@ impl StdioRobot {
         command_name: &'static str,
         command: RobotCommand,
     ) -> Result<Observation, RobotError> {
-        match self.call(command_name, command)? {
-            RobotResponse::Observation(o) => Ok(o),
-            other => Err(self.unexpected(command_name, &other)),
-        }
+        let response = self.call(command_name, command)?;
+        super::expect_observation(&self.name, command_name, response)
     }
 
     fn motion(
@@ -160,32 +158,8 @@ impl StdioRobot {
         command_name: &'static str,
         command: RobotCommand,
     ) -> Result<Motion, RobotError> {
-        match self.call(command_name, command)? {
-            RobotResponse::Motion {
-                reached,
-                in_contact,
-                observation,
-            } => Ok(Motion {
-                reached,
-                in_contact,
-                observation,
-            }),
-            other => Err(self.unexpected(command_name, &other)),
-        }
-    }
-
-    fn unexpected(&self, command_name: &'static str, response: &RobotResponse) -> RobotError {
-        let kind = match response {
-            RobotResponse::Observation(_) => "an observation",
-            RobotResponse::Motion { .. } => "a motion",
-            RobotResponse::Success { .. } => "a success answer",
-            RobotResponse::Error(_) => "an error",
-        };
-        RobotError::BadReply {
-            robot: self.name.clone(),
-            command: command_name,
-            reason: format!("answered with {kind}"),
-        }
+        let response = self.call(command_name, command)?;
+        super::expect_motion(&self.name, command_name, response)
     }
 }
 
@@ -289,10 +263,8 @@ impl Robot for StdioRobot {
     }
 
     fn query_success(&mut self) -> Result<bool, RobotError> {
-        match self.call("query_success", RobotCommand::QuerySuccess)? {
-            RobotResponse::Success { success } => Ok(success),
-            other => Err(self.unexpected("query_success", &other)),
-        }
+        let response = self.call("query_success", RobotCommand::QuerySuccess)?;
+        super::expect_success(&self.name, "query_success", response)
     }
 }
 

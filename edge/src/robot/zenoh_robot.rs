@@ -213,46 +213,6 @@ impl ZenohRobot {
             ))
         }))
     }
-
-    fn expect_observation(
-        &self,
-        command: &'static str,
-        r: RobotResponse,
-    ) -> Result<Observation, RobotError> {
-        match r {
-            RobotResponse::Observation(o) => Ok(o),
-            other => Err(self.unexpected(command, &other)),
-        }
-    }
-
-    fn expect_motion(&self, command: &'static str, r: RobotResponse) -> Result<Motion, RobotError> {
-        match r {
-            RobotResponse::Motion {
-                reached,
-                in_contact,
-                observation,
-            } => Ok(Motion {
-                reached,
-                in_contact,
-                observation,
-            }),
-            other => Err(self.unexpected(command, &other)),
-        }
-    }
-
-    fn unexpected(&self, command: &'static str, r: &RobotResponse) -> RobotError {
-        let kind = match r {
-            RobotResponse::Observation(_) => "observation",
-            RobotResponse::Motion { .. } => "motion",
-            RobotResponse::Success { .. } => "success",
-            RobotResponse::Error(_) => "error",
-        };
-        RobotError::BadReply {
-            robot: self.robot.clone(),
-            command,
-            reason: format!("a {kind} response does not answer {command}"),
-        }
-    }
 }
 
 impl Robot for ZenohRobot {
@@ -271,12 +231,12 @@ impl Robot for ZenohRobot {
             variant,
             seed,
         })?;
-        self.expect_observation("reset", r)
+        super::expect_observation(&self.robot, "reset", r)
     }
 
     fn observe(&mut self) -> Result<Observation, RobotError> {
         let r = self.call(RobotCommand::Observe)?;
-        self.expect_observation("observe", r)
+        super::expect_observation(&self.robot, "observe", r)
     }
 
     fn move_to(
@@ -290,7 +250,7 @@ impl Robot for ZenohRobot {
             max_linear_speed_m_s,
             max_angular_speed_rad_s,
         })?;
-        self.expect_motion("move_to", r)
+        super::expect_motion(&self.robot, "move_to", r)
     }
 
     fn move_until_contact(
@@ -310,7 +270,7 @@ impl Robot for ZenohRobot {
             speed_m_s,
             force_threshold_n,
         })?;
-        self.expect_motion("move_until_contact", r)
+        super::expect_motion(&self.robot, "move_until_contact", r)
     }
 
     fn set_gripper(&mut self, width_m: f64, max_force_n: f64) -> Result<Motion, RobotError> {
@@ -318,13 +278,11 @@ impl Robot for ZenohRobot {
             width_m,
             max_force_n,
         })?;
-        self.expect_motion("set_gripper", r)
+        super::expect_motion(&self.robot, "set_gripper", r)
     }
 
     fn query_success(&mut self) -> Result<bool, RobotError> {
-        match self.call(RobotCommand::QuerySuccess)? {
-            RobotResponse::Success { success } => Ok(success),
-            other => Err(self.unexpected("query_success", &other)),
-        }
+        let r = self.call(RobotCommand::QuerySuccess)?;
+        super::expect_success(&self.robot, "query_success", r)
     }
 }
