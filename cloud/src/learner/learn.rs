@@ -30,6 +30,7 @@ use super::manipulation_constraints::{
 };
 use super::object_properties::{gripper_properties, properties};
 use super::object_symmetry::{model_flip, model_symmetry};
+use super::reach::{ReachParams, with_reach_segment};
 use crate::grounding::ObjectModel;
 use crate::reasoner::offline::{mentions, release_gap_frames};
 
@@ -181,12 +182,19 @@ pub fn learn(
     let symmetric: Vec<Vec<(String, Symmetry)>> =
         demos.iter().map(|d| symmetries(d.models)).collect();
     let flips: Vec<Vec<(String, Isometry3<f64>)>> = demos.iter().map(|d| flips(d.models)).collect();
+    // Demos without contact that end with the hand at rest on an object: one reach segment.
+    let reached: Vec<Option<GroundedDemo>> = demos
+        .iter()
+        .map(|d| with_reach_segment(d.demo, d.hand, &ReachParams::default()))
+        .collect();
     let prepared: Vec<GroundedDemo> = demos
         .iter()
+        .zip(&reached)
         .zip(symmetric.iter().zip(&flips))
         .enumerate()
-        .map(|(i, (d, (s, f)))| {
-            prepare_demo(i, d.demo, d.hand, d.opening, s, f, &params.extraction)
+        .map(|(i, ((d, r), (s, f)))| {
+            let demo = r.as_ref().unwrap_or(d.demo);
+            prepare_demo(i, demo, d.hand, d.opening, s, f, &params.extraction)
         })
         .collect::<Result<_, _>>()?;
     let inputs: Vec<DemoInput<'_>> = demos

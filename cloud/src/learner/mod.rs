@@ -14,6 +14,7 @@ mod learn;
 pub mod manipulation_constraints;
 pub mod object_properties;
 pub mod object_symmetry;
+pub mod reach;
 
 pub use error::LearnError;
 pub use grasp_constraints::grasp_region;
