@@ -1,6 +1,7 @@
 //! `learn` on sim demos: the skills of a pick-and-place task with their grasp region and an
 //! accepted skill program that reproduces the demo; the learned task replayed open-loop through
-//! the robot bridge on seeds never demonstrated succeeds; bad programs are rejected.
+//! the robot bridge on seeds never demonstrated succeeds; bad programs are rejected; five lid
+//! carries to different spots share one program.
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
@@ -96,6 +97,40 @@ fn three_demos_of_a_pick_and_place_merge_into_one_placing_program() {
             );
         }
     }
+    for d in &demos {
+        std::fs::remove_file(d).ok();
+    }
+}
+
+#[test]
+fn five_lid_carries_to_different_spots_share_one_program() {
+    // Regression (no 5-demo program before: line 97 mm, scaled path 102 mm): each demo puts the
+    // lid down on its own free spot of the table, 25 cm from the pan in another direction. The
+    // carry family keeps the lift and the put-down and leaves the spot free; at least four of
+    // the five demos must be reproduced within the 5 mm on their own objects.
+    let demos: Vec<_> = (0..5).map(|s| record("take_lid_off_saucepan", s)).collect();
+    let (learned, summary) =
+        fmimic::learn::learn_demos(&demos, None, &OfflineReasoner::default()).unwrap();
+    eprintln!("{summary:#?}");
+    let carry = learned
+        .skills
+        .iter()
+        .find(|s| s.content.phase == Phase::Manipulation)
+        .expect("a held motion of the lid");
+    let program = carry
+        .content
+        .program
+        .as_ref()
+        .unwrap_or_else(|| panic!("{:?}", carry.content.program_error));
+    assert_eq!(program.family, "carry");
+    assert_eq!(carry.reproduction_errors_m.len(), 5);
+    let within = carry
+        .reproduction_errors_m
+        .iter()
+        .filter(|e| **e <= 0.005)
+        .count();
+    assert!(within >= 4, "{:?}", carry.reproduction_errors_m);
+    assert!(carry.outlier_demos.len() <= 1, "{:?}", carry.outlier_demos);
     for d in &demos {
         std::fs::remove_file(d).ok();
     }

@@ -9,9 +9,11 @@
 //! first): the program is fitted to the constrained part of each demo's motion
 //! ([`super::constrained_motion`]), with a free placement offset where the demos put the
 //! slave in different spots, and it must reproduce *each* demo within the tolerance, run on
-//! that demo's own objects and keypoint frames (and its own offset). When no program does,
-//! a consensus over the demos keeps the largest majority one program reproduces and names
-//! the others as outliers.
+//! that demo's own objects and keypoint frames (and its own offset). A held object carried
+//! to a different spot in every demo (a lid off its pan) is checked on its lift and put-down
+//! with its own spot (the carry family). When no program does, a consensus over the demos
+//! (samples: each demo left out, then each demo alone) keeps the largest majority one program
+//! reproduces and names the others as outliers.
 
 use std::collections::BTreeMap;
 
@@ -25,7 +27,7 @@ use fmimic_shared::reasoner::{
 };
 use fmimic_shared::validate::Validate;
 
-use crate::reasoner::offline::trajectory_families::{free_offset, path_distance};
+use crate::reasoner::offline::trajectory_families::{carry, free_offset, path_distance};
 
 use super::constrained_motion::{constrained_part, held_program, object_frame_motion};
 
@@ -81,7 +83,8 @@ fn is_held(demo: &ManipulationDemo) -> bool {
 }
 
 /// The waypoints a program must reproduce for `demo`: the constrained part of its motion
-/// ([`constrained_part`]) onto a master, the whole held motion.
+/// ([`constrained_part`]) onto a master, the whole held motion (a carry with a free spot: its
+/// lift and put-down, [`carry::carried_part`], in [`reproduction_errors`]).
 pub fn target_waypoints(demo: &ManipulationDemo) -> Vec<Waypoint> {
     if is_held(demo) {
         demo.interaction.waypoints.clone()
@@ -132,14 +135,29 @@ pub fn reproduction_errors(
                 run_program(program, &inputs_of(d, params), &limits)
                     .map_err(|e| format!("program error on demo {}: {e}", i + 1))
             };
-            let target = target_waypoints(d);
+            let mut target = target_waypoints(d);
             let mut out = run(BTreeMap::new())?;
             if has_offset {
-                // This demo's offset: where its path ends against where the program's does.
+                // This demo's offset: where its path ends against where the program's does,
+                // across the master keypoint frame — for a held motion (a carry), across the
+                // object frame, in which its program places the object.
+                let g = &d.interaction.master_keypoint;
+                let in_offset_frame = |w: &[Waypoint]| {
+                    if is_held(d) {
+                        object_frame_motion(w, g)
+                    } else {
+                        w.to_vec()
+                    }
+                };
+                let target_motion = in_offset_frame(&target);
                 let (want, got) = (
-                    free_offset::lateral_end(&target),
-                    free_offset::lateral_end(&out),
+                    free_offset::lateral_end(&target_motion),
+                    free_offset::lateral_end(&in_offset_frame(&out)),
                 );
+                if is_held(d) {
+                    // A carry is checked on its lift and put-down: the transit is free space.
+                    target = carry::carried_part(&target, &positions(&target_motion));
+                }
                 let params = free_offset::OFFSET_PARAMS
                     .iter()
                     .zip([want[0] - got[0], want[1] - got[1]])
@@ -292,18 +310,26 @@ pub fn learn_manipulation_constraints(
         }
         request.feedback = Some(reasons.join("; "));
     }
-    // Consensus over the demos (RANSAC with one demo as the sample): the program of each demo
-    // alone is checked on all; the largest set it reproduces, if a majority, is fitted again
-    // and the demos outside it are reported as outliers (a grounding slip, a demo done
-    // otherwise), not silently averaged in.
+    // Consensus over the demos (RANSAC): the program of a sample of the demos is checked on
+    // all; the largest set it reproduces, if a majority, is fitted again and the demos outside
+    // it are reported as outliers (a grounding slip, a demo done otherwise), not silently
+    // averaged in. The samples: every demo left out once (one outlier), then each demo alone.
+    // One demo alone is not enough where the demos differ in a free parameter (a carry's spot:
+    // one demo's own path fits it exactly, and that path reproduces no other demo).
     if demos.len() >= 3 {
+        let n = demos.len();
+        let leave_one_out = (0..n).map(|i| (0..n).filter(|&k| k != i).collect::<Vec<_>>());
+        let alone = (0..n).map(|i| vec![i]);
         let mut best: Vec<usize> = vec![];
-        for i in 0..demos.len() {
+        for sample in leave_one_out.chain(alone) {
+            if sample.len() == 1 && best.len() + 1 >= n {
+                break;
+            }
             attempts += 1;
-            let one = request_for(subtask_text, demos, &[i]);
+            let one = request_for(subtask_text, demos, &sample);
             let mut quiet = Vec::new();
             if let Some((_, Ok(e))) = attempt(&one, demos, reasoner, &mut quiet)? {
-                let inliers: Vec<usize> = (0..demos.len()).filter(|&k| e[k] <= tol).collect();
+                let inliers: Vec<usize> = (0..n).filter(|&k| e[k] <= tol).collect();
                 if inliers.len() > best.len() {
                     best = inliers;
                 }

@@ -3,10 +3,12 @@
 //! frame) with a few parameters, expresses the parameters as functions of the object
 //! properties P_o where the demos show that they scale, and writes the skill program (f_p: the
 //! parameter expressions, f_s: the waypoint generator). Model selection takes the simplest
-//! family that fits every demo within tolerance: line, rotation about an axis, spiral, then the
-//! demonstrated path scaled to the master's bounding box (always fits).
+//! family that fits every demo within tolerance: line, rotation about an axis, spiral, the
+//! demonstrated path scaled to the master's bounding box (always fits one demo), then a carry
+//! with a free spot to put the object down (demos that each put it somewhere else).
 
 mod arc;
+pub mod carry;
 pub mod free_offset;
 mod line;
 mod param_model;
@@ -69,6 +71,7 @@ pub fn fit_all(demos: &[DemoPath<'_>], master_keypoint: &Isometry3<f64>) -> Vec<
         arc::fit(demos),
         spiral::fit(demos),
         path::fit(demos, master_keypoint),
+        carry::fit(demos),
     ]
     .into_iter()
     .flatten()
