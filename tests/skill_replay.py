@@ -86,6 +86,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--height", type=int, default=240)
     ap.add_argument("--fps", type=float, default=10.0)
     ap.add_argument("--json", action="store_true")
+    ap.add_argument("--demo-dir", help="where the recordings TASK-SEED.mcap are kept and reused (default: a temporary folder)")
     args = ap.parse_args(argv)
     results = []
     with tempfile.TemporaryDirectory(prefix="fmimic-replay-") as tmp:
@@ -94,7 +95,7 @@ def main(argv: list[str] | None = None) -> int:
             for n in [int(x) for x in args.demos.split(",")]:
                 demos = []
                 for seed in range(n):
-                    path = work / f"{task}-{seed}.mcap"
+                    path = (Path(args.demo_dir) if args.demo_dir else work) / f"{task}-{seed}.mcap"
                     if not path.exists():
                         record(args.fmimic, task, seed, path, args.width, args.height, args.fps)
                     demos.append(str(path))
