@@ -27,7 +27,10 @@ def _cmd_record(args) -> int:
 
     opts = Options(width=args.width, height=args.height, fps=args.fps, hand=args.hand,
                    moving_camera=args.moving_camera, color_format=args.color_format,
-                   depth_format=args.depth_format, min_seconds=args.min_seconds)
+                   depth_format=args.depth_format, min_seconds=args.min_seconds,
+                   depth_noise_mm=args.depth_noise_mm, occlude=args.occlude,
+                   occlude_objects=tuple(o for o in args.occlude_objects.split(",") if o),
+                   perturb_seed=args.perturb_seed)
     result = record(args.task, args.variant, args.seed, args.out, opts)
     print(json.dumps(result))
     return 0 if result["success"] else 2
@@ -68,6 +71,14 @@ def main(argv: list[str] | None = None) -> int:
     r.add_argument("--depth-format", choices=["16UC1", "32FC1"], default="16UC1")
     r.add_argument("--min-seconds", type=float, default=0.0,
                    help="keep recording (gripper holding still) until this much time has passed")
+    r.add_argument("--depth-noise-mm", type=float, default=0.0,
+                   help="Gaussian depth noise (σ, mm) on every valid depth pixel")
+    r.add_argument("--occlude", type=float, default=0.0,
+                   help="fraction of frames in which the objects are half occluded")
+    r.add_argument("--occlude-objects", default="",
+                   help="comma-separated objects the occluder covers (default: every object but the table)")
+    r.add_argument("--perturb-seed", type=int, default=None,
+                   help="seed of the noise and the occluders (default: --seed)")
     r.set_defaults(func=_cmd_record)
     b = sp.add_parser("bench", help="time recording a 9 s, 30 Hz, 640×480 demo")
     b.add_argument("--task", default="stack_block")

@@ -45,6 +45,13 @@ class Options:
     color_format: str = "raw"  # raw | png | jpeg
     depth_format: str = "16UC1"  # 16UC1 (mm) | 32FC1 (m)
     min_seconds: float = 0.0  # hold after the demo until the recording is at least this long
+    # Robustness: zero-mean Gaussian depth noise (σ, mm) on every valid depth pixel, and the
+    # objects half occluded in this fraction of frames (seeded by `perturb_seed`; the
+    # episode's seed when None). The ground truth (/gt/…) is never perturbed.
+    depth_noise_mm: float = 0.0
+    occlude: float = 0.0
+    occlude_objects: tuple[str, ...] = ()  # which objects an occluder covers; () = all but the table
+    perturb_seed: int | None = None
 
     def check(self) -> None:
         if self.width < 8 or self.height < 8 or self.width > 4096 or self.height > 4096:
@@ -55,6 +62,41 @@ class Options:
             raise ValueError(f"color format {self.color_format!r}: use raw, png or jpeg")
         if self.depth_format not in ("16UC1", "32FC1"):
             raise ValueError(f"depth format {self.depth_format!r}: use 16UC1 or 32FC1")
+        if not (np.isfinite(self.depth_noise_mm) and 0.0 <= self.depth_noise_mm <= 100.0):
+            raise ValueError(f"depth noise {self.depth_noise_mm} mm out of range [0, 100]")
+        if not (np.isfinite(self.occlude) and 0.0 <= self.occlude <= 1.0):
+            raise ValueError(f"occluded fraction {self.occlude} out of range [0, 1]")
+
+
+# --- perturbations --------------------------------------------------------------------------------
+
+#: How far in front of the occluded surface the occluder stands, metres.
+OCCLUDER_GAP_M = 0.05
+
+
+def half_occlude(depth: np.ndarray, mask: np.ndarray, label: int, rng: np.random.Generator) -> int:
+    """Covers half of the pixels of mask `label` with an occluder: the pixels on one side of a
+    random line through the mask's centroid become background (mask 0) at a depth
+    `OCCLUDER_GAP_M` nearer than the surface they hide. In place; returns the pixels covered."""
+    v, u = np.nonzero(mask == label)
+    if len(u) == 0:
+        return 0
+    angle = rng.uniform(0.0, 2.0 * np.pi)
+    side = (u - u.mean()) * np.cos(angle) + (v - v.mean()) * np.sin(angle)
+    # The median splits the pixels in two halves whatever the mask's shape.
+    covered = side > np.median(side)
+    cu, cv = u[covered], v[covered]
+    mask[cv, cu] = 0
+    valid = depth[cv, cu] > 0
+    depth[cv[valid], cu[valid]] = np.maximum(depth[cv[valid], cu[valid]] - OCCLUDER_GAP_M, 0.01)
+    return int(covered.sum())
+
+
+def add_depth_noise(depth: np.ndarray, sigma_m: float, rng: np.random.Generator) -> None:
+    """Zero-mean Gaussian noise of σ `sigma_m` on the valid (non-zero) pixels, in place."""
+    valid = depth > 0
+    noisy = depth[valid] + rng.normal(0.0, sigma_m, size=int(valid.sum()))
+    depth[valid] = np.maximum(noisy, 1e-3).astype(depth.dtype)
 
 
 # --- entity maps ----------------------------------------------------------------------------------
@@ -267,6 +309,15 @@ class Recorder:
         self.next_t = 0.0
         self.contacts: set[tuple[str, str]] = set()
         self.t_ns = 0
+        seed = ep.seed if opts.perturb_seed is None else opts.perturb_seed
+        self.perturb_rng = np.random.default_rng([int(seed), 0x0CC1])
+        unknown = sorted(set(opts.occlude_objects) - set(ep.objects))
+        if unknown:
+            raise ValueError(f"--occlude-objects: no object {', '.join(unknown)} in {ep.task.NAME} "
+                             f"(objects: {', '.join(ep.objects)})")
+        # By default every object but the table (the support of every scene).
+        self.occluded_ids = [ids[n] for n in (opts.occlude_objects or [n for n in ep.objects if n != "table"])]
+        self.occluded_frames: list[int] = []
 
     def _move_camera(self, data) -> None:
         """An orbit around the workspace centre: ±25° azimuth and ±8 cm height over ~8 s."""
@@ -297,6 +348,7 @@ class Recorder:
         if o.moving_camera:
             self._move_camera(d)
         rgb, depth, mask = self.camera.render(d)
+        self._perturb(depth, mask)
         world_from_camera = self.camera.world_from_camera(d)
         camera_from_world = inverse(world_from_camera)
         if self.frame == 0:
@@ -342,6 +394,16 @@ class Recorder:
             "wrist_torque_nm": d.sensordata[g.torque_adr:g.torque_adr + 3].tolist()})
         self._contacts(t_ns)
 
+    def _perturb(self, depth: np.ndarray, mask: np.ndarray) -> None:
+        """Occluders and depth noise (Options), drawn from the recorder's own seeded stream."""
+        o, rng = self.opts, self.perturb_rng
+        if o.occlude > 0.0 and rng.uniform() < o.occlude:
+            for label in self.occluded_ids:
+                half_occlude(depth, mask, label, rng)
+            self.occluded_frames.append(self.frame)
+        if o.depth_noise_mm > 0.0:
+            add_depth_noise(depth, o.depth_noise_mm * 1e-3, rng)
+
     def _contacts(self, t_ns: int) -> None:
         d, m = self.ep.data, self.ep.model
         now: set[tuple[str, str]] = set()
@@ -378,6 +440,8 @@ class Recorder:
             "objects": json.dumps(describe_objects(ep.model, ep.objects, self.labels)),
             "gripper": json.dumps(robot.geometry_description()),
             "config": json.dumps(ep.config),
+            "perturbation": json.dumps({"depth_noise_mm": o.depth_noise_mm, "occlude": o.occlude,
+                                        "occluded_frames": self.occluded_frames}),
         }
         self.out.finish(meta)
         self.camera.close()
@@ -398,4 +462,5 @@ def record(task: str, variant: str, seed: int, out_path: str, opts: Options | No
         ok = ep.success()
         meta = rec.finish(ok)
     return {"task": task, "variant": variant, "seed": seed, "frames": int(meta["frames"]),
-            "sim_seconds": float(ep.data.time), "success": ok, "path": out_path}
+            "sim_seconds": float(ep.data.time), "success": ok, "path": out_path,
+            "occluded_frames": len(rec.occluded_frames)}
