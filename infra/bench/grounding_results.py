@@ -1,9 +1,12 @@
-"""Grounds a recorded demo of every sim task and variant and writes the table to docs/RESULTS.md.
+"""Grounds a recorded demo of every sim task and variant and puts the table into docs/RESULTS.md.
 
     python infra/bench/grounding_results.py --fmimic target/release/fmimic [--width 320 --height 240 --fps 10]
+        [--seeds 0,1] [--tasks a,b] [--record-args "--depth-noise-mm 5 --occlude 0.2"] [--print-only]
 
 Each demo is recorded by the sim's scripted demonstrator (`fmimic sim record`), grounded by
-`fmimic ground --eval`, and scored against the recording's ground truth.
+`fmimic ground --eval`, and scored against the recording's ground truth. The table replaces the
+section "## Grounding on sim demos" of the results file (up to the next "## " heading); the
+rest of the file is kept.
 """
 
 from __future__ import annotations
@@ -11,6 +14,7 @@ from __future__ import annotations
 import argparse
 import json
 import pathlib
+import shlex
 import subprocess
 import sys
 import tempfile
@@ -33,54 +37,91 @@ def main() -> int:
     ap.add_argument("--width", type=int, default=320)
     ap.add_argument("--height", type=int, default=240)
     ap.add_argument("--fps", type=float, default=10.0)
-    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--seed", type=int, default=None, help="one seed (same as --seeds N)")
+    ap.add_argument("--seeds", default="0", help="comma-separated seeds: one demo per task, variant and seed")
+    ap.add_argument("--tasks", default="", help="comma-separated tasks (default: all)")
+    ap.add_argument("--record-args", default="", help="further `fmimic sim record` flags, e.g. perturbations")
+    ap.add_argument("--build", default="", help="the build the table was measured with (shown in the text)")
+    ap.add_argument("--print-only", action="store_true", help="print the table, leave the results file")
     ap.add_argument("--smooth", action="store_true", help="ground with track smoothing")
     ap.add_argument("--out", default=str(pathlib.Path(__file__).resolve().parents[2] / "docs" / "RESULTS.md"))
     args = ap.parse_args()
+    seeds = [args.seed] if args.seed is not None else [int(x) for x in args.seeds.split(",") if x]
     tasks = json.loads(run([args.fmimic, "sim", "tasks", "--json"]))
+    wanted = [t for t in args.tasks.split(",") if t]
+    if wanted:
+        unknown = sorted(set(wanted) - {t["name"] for t in tasks})
+        if unknown:
+            ap.error(f"unknown tasks: {', '.join(unknown)}")
+        tasks = [t for t in tasks if t["name"] in wanted]
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for t in tasks:
             for variant in t["variants"]:
-                demo = pathlib.Path(tmp) / f"{t['name']}-{variant}.mcap"
-                run([args.fmimic, "sim", "record", "--task", t["name"], "--variant", variant, "--seed", str(args.seed),
-                     "--width", str(args.width), "--height", str(args.height), "--fps", str(args.fps), "--out", str(demo)])
-                try:
-                    e = json.loads(run([args.fmimic, "--data", tmp, "ground", str(demo), "--eval"]
-                                       + (["--smooth"] if args.smooth else [])))
-                except RuntimeError as err:
-                    rows.append((t["name"], variant, None, str(err).splitlines()[-1][:80]))
-                    continue
-                rows.append((t["name"], variant, e, ""))
-                print(t["name"], variant, "done", file=sys.stderr)
-    lines = [
-        "# Results",
-        "",
+                for seed in seeds:
+                    demo = pathlib.Path(tmp) / f"{t['name']}-{variant}-{seed}.mcap"
+                    run([args.fmimic, "sim", "record", "--task", t["name"], "--variant", variant, "--seed", str(seed),
+                         "--width", str(args.width), "--height", str(args.height), "--fps", str(args.fps),
+                         "--out", str(demo)] + shlex.split(args.record_args))
+                    try:
+                        e = json.loads(run([args.fmimic, "--data", tmp, "ground", str(demo), "--eval"]
+                                           + (["--smooth"] if args.smooth else [])))
+                    except RuntimeError as err:
+                        rows.append((t["name"], variant, seed, None, str(err).splitlines()[-1][:80]))
+                        continue
+                    finally:
+                        demo.unlink(missing_ok=True)
+                    rows.append((t["name"], variant, seed, e, ""))
+                    print(t["name"], variant, seed, "done", file=sys.stderr)
+    seeds_text = f"seed {seeds[0]}" if len(seeds) == 1 else f"seeds {', '.join(map(str, seeds))}"
+    flags = f" `{args.record_args}`" if args.record_args else ""
+    build = f" {args.build}." if args.build else ""
+    section = [
         "## Grounding on sim demos",
         "",
-        f"`python infra/bench/grounding_results.py --fmimic target/release/fmimic` — one demo per task and variant "
-        f"(seed {args.seed}), {args.width}×{args.height} at {args.fps:g} Hz, recorded by the scripted demonstrator and "
-        "scored by `fmimic ground --eval` against the recording's ground truth. Object errors are over every frame of "
-        "every segment in which the object is tracked; rotation errors of rotationally symmetric objects (cups, plates, "
-        "fruit) are not meaningful (no true rotation about their axis) and are shown as measured.",
+        f"`python infra/bench/grounding_results.py --fmimic FMIMIC --seeds {','.join(map(str, seeds))}"
+        f"{' --record-args ' + repr(args.record_args) if args.record_args else ''}` — one demo per task, variant and "
+        f"seed ({seeds_text}), {args.width}×{args.height} at {args.fps:g} Hz{flags}, recorded by the scripted "
+        f"demonstrator and scored by `fmimic ground --eval` against the recording's ground truth.{build} Object "
+        "errors are over every frame of every segment in which the object is tracked. `t` and `rot` are taken "
+        "modulo the object model's symmetry (a cup has no true rotation about its axis); `t raw` is the plain "
+        "distance of the origins and `tilt` the angle between the estimated and the true z axes (a symmetric "
+        "object tracked as its turned-over copy shows there). Boundary errors are against the sim's physical "
+        "contact events.",
         "",
-        "| task | variant | segments (true) | labels right | boundary err max (frames) | object t med / p95 mm | object rot med / p95 ° | total s |",
-        "|---|---|---|---|---|---|---|---|",
+        "| task | variant | seed | segments (true) | labels right | boundary err max (frames) | object t med / p95 mm "
+        "| t raw med / p95 mm | rot med / p95 ° | tilt med / p95 ° | gripper t med mm | total s |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
-    for name, variant, e, err in rows:
+    for name, variant, seed, e, err in rows:
         if e is None:
-            lines.append(f"| {name} | {variant} | error: {err} | | | | | |")
+            section.append(f"| {name} | {variant} | {seed} | error: {err} | | | | | | | | |")
             continue
-        s, tr = e["segments"], e["tracking"]
-        lines.append(
-            f"| {name} | {variant} | {s['count']} ({s['expected_count']}) | {'yes' if s['labels_correct'] else 'no'} | "
-            f"{s['boundary_error_frames_max']} | {fmt(tr['translation_mm']['median'])} / {fmt(tr['translation_mm']['p95'])} | "
-            f"{fmt(tr['rotation_deg']['median'])} / {fmt(tr['rotation_deg']['p95'])} | {e['timing_s']['total']:.2f} |"
+        s, tr, g = e["segments"], e["tracking"], e["gripper"]
+        pair = lambda k: f"{fmt(tr[k]['median'])} / {fmt(tr[k]['p95'])}"  # noqa: E731
+        section.append(
+            f"| {name} | {variant} | {seed} | {s['count']} ({s['expected_count']}) | "
+            f"{'yes' if s['labels_correct'] else 'no'} | {s['boundary_error_frames_max']} | "
+            f"{pair('translation_mm')} | {pair('translation_raw_mm')} | {pair('rotation_deg')} | {pair('tilt_deg')} | "
+            f"{fmt(g['translation_mm']['median'])} | {e['timing_s']['total']:.2f} |"
         )
-    ok = sum(1 for _, _, e, _ in rows if e and e["segments"]["labels_correct"])
-    lines += ["", f"Labels right in {ok} of {len(rows)} demos.", ""]
-    pathlib.Path(args.out).write_text("\n".join(lines))
-    print("\n".join(lines))
+    ok = sum(1 for *_, e, _ in rows if e and e["segments"]["labels_correct"])
+    within = sum(1 for *_, e, _ in rows if e and e["segments"]["labels_correct"]
+                 and e["segments"]["boundary_error_frames_max"] <= 3)
+    section += ["", f"Labels right in {ok} of {len(rows)} demos; boundaries within ±3 frames in {within} of them.", ""]
+    print("\n".join(section))
+    if args.print_only:
+        return 0
+    out = pathlib.Path(args.out)
+    text = out.read_text() if out.exists() else "# Results\n\n"
+    lines = text.split("\n")
+    try:
+        start = lines.index("## Grounding on sim demos")
+        end = next((i for i in range(start + 1, len(lines)) if lines[i].startswith("## ")), len(lines))
+        lines[start:end] = section
+    except ValueError:
+        lines[1:1] = ["", *section]
+    out.write_text("\n".join(lines))
     return 0
 
 

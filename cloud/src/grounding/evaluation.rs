@@ -56,6 +56,12 @@ pub struct TrackErrors {
     pub rotation_deg: Stats,
     /// The plain rotation angle, symmetry ignored.
     pub rotation_raw_deg: Stats,
+    /// The plain distance of the object origins, symmetry ignored: a symmetric copy whose
+    /// origin is off the symmetry's centre (a box's origin at its base, turned over) shows here.
+    pub translation_raw_mm: Stats,
+    /// Angle between the estimated and the true object z axes (an object tracked upside down
+    /// shows 180° here whatever its symmetry).
+    pub tilt_deg: Stats,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -188,30 +194,36 @@ pub fn true_segments(
 /// (estimate, ground truth) pose pairs.
 type PosePairs = Vec<(Isometry3<f64>, Isometry3<f64>)>;
 
-/// Per pose pair: (translation mm, rotation modulo symmetry °, plain rotation °).
+/// Per pose pair: translation mm and rotation ° modulo symmetry, plain rotation °, plain
+/// translation mm, tilt of the z axis °.
 fn pair_errors(
     pairs: &[(Isometry3<f64>, Isometry3<f64>)],
     symmetry: &ObjectSymmetry,
-) -> Vec<[f64; 3]> {
+) -> Vec<[f64; 5]> {
     pairs
         .iter()
         .map(|(e, g)| {
             let s = symmetry.pose_error(e, g);
+            let z = nalgebra::Vector3::z();
             [
                 s.translation_m * 1e3,
                 s.rotation_rad.to_degrees(),
                 e.rotation.angle_to(&g.rotation).to_degrees(),
+                (e.translation.vector - g.translation.vector).norm() * 1e3,
+                (e.rotation * z).angle(&(g.rotation * z)).to_degrees(),
             ]
         })
         .collect()
 }
 
-fn stats_of(errors: &[[f64; 3]]) -> TrackErrors {
+fn stats_of(errors: &[[f64; 5]]) -> TrackErrors {
     let column = |k: usize| errors.iter().map(|e| e[k]).collect::<Vec<f64>>();
     TrackErrors {
         translation_mm: Stats::of(&column(0)),
         rotation_deg: Stats::of(&column(1)),
         rotation_raw_deg: Stats::of(&column(2)),
+        translation_raw_mm: Stats::of(&column(3)),
+        tilt_deg: Stats::of(&column(4)),
     }
 }
 
@@ -286,7 +298,7 @@ pub fn evaluate(
         }
     }
     let symmetry = symmetries(path, object_pairs.keys().cloned())?;
-    let per_object: BTreeMap<String, Vec<[f64; 3]>> = object_pairs
+    let per_object: BTreeMap<String, Vec<[f64; 5]>> = object_pairs
         .iter()
         .map(|(name, pairs)| {
             let s = symmetry
@@ -296,7 +308,7 @@ pub fn evaluate(
             (name.clone(), pair_errors(pairs, &s))
         })
         .collect();
-    let all: Vec<[f64; 3]> = per_object.values().flatten().copied().collect();
+    let all: Vec<[f64; 5]> = per_object.values().flatten().copied().collect();
     let expected = true_segments(
         &true_contacts(path, hand)?,
         hand,

@@ -14,13 +14,13 @@ use fmimic_shared::geometry::{
 use fmimic_shared::model::{ContentHash, EntityTrack, GroundedDemo, Segment, TimedPose};
 use fmimic_shared::reasoner::Reasoner;
 use fmimic_shared::validate::{SCHEMA_VERSION, Validate, ValidationError};
-use nalgebra::{Isometry3, Point3};
+use nalgebra::{Isometry3, Point3, Vector3};
 use rayon::prelude::*;
 use thiserror::Error;
 
 use super::interaction_estimation::{HandPoseError, gripper_in_camera};
 use super::object_model::ObjectModel;
-use super::object_pose_tracking::{ObjectTracker, PoseEstimate, TrackerParams, track_sequence};
+use super::object_pose_tracking::{ObjectTracker, PoseEstimate, TrackerParams};
 use super::pose_smoothing::{PoseMeasurement, SmoothingError, SmoothingParams, smooth_track};
 use super::subtask_recognition::recognize_subtasks;
 use super::task_recognition::recognize_task;
@@ -206,6 +206,8 @@ pub fn ground(
     let mut frame_times: BTreeMap<u64, f64> = BTreeMap::new();
     let mut gripper_track: BTreeMap<u64, TimedPose> = BTreeMap::new();
     let mut world_from_camera: Option<Isometry3<f64>> = None;
+    // The world's up direction (+z) in the camera frame, per frame where the pose is known.
+    let mut up_in_camera: BTreeMap<u64, Vector3<f64>> = BTreeMap::new();
     let mut frames = 0u64;
     let (mut video_parsing, mut object_points) = (0.0, 0.0);
     let pass = Instant::now();
@@ -220,6 +222,9 @@ pub fn ground(
         frame_times.insert(frame.index, t_s);
         if frame.index == 0 {
             world_from_camera = frame.world_from_camera;
+        }
+        if let Some(pose) = &frame.world_from_camera {
+            up_in_camera.insert(frame.index, pose.rotation.inverse() * Vector3::z());
         }
         let gripper = gripper_in_camera(&frame).map_err(|source| GroundingError::HandPose {
             path: path.to_owned(),
@@ -303,8 +308,15 @@ pub fn ground(
         .map(|&i| {
             let model = ObjectModel::from_description(candidates[i]).map_err(geometry(0))?;
             let mut tracker = ObjectTracker::new(model, params.tracker).map_err(geometry(0))?;
-            let track = track_sequence(&mut tracker, &clouds[i])
-                .map_err(|(frame, source)| geometry(frame)(source))?;
+            let mut track = Vec::with_capacity(clouds[i].len());
+            for (frame, points) in &clouds[i] {
+                if let Some(up) = up_in_camera.get(frame) {
+                    tracker.set_up_in_camera(up);
+                }
+                if let Some(e) = tracker.track(points).map_err(geometry(*frame))? {
+                    track.push((*frame, e));
+                }
+            }
             Ok((i, track))
         })
         .collect::<Result<_, GroundingError>>()?;

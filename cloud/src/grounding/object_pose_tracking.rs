@@ -11,7 +11,7 @@ use fmimic_shared::geometry::{
     RegistrationTarget, RobustKernel, compute_fpfh, global_registration, icp_point_to_plane,
     prepare_features, voxel_downsample,
 };
-use nalgebra::{Isometry3, Point3};
+use nalgebra::{Isometry3, Point3, Unit, Vector3};
 
 use super::object_model::ObjectModel;
 use super::object_symmetry::ObjectSymmetry;
@@ -127,6 +127,9 @@ pub struct ObjectTracker {
     /// (object frame), tried on every global-registration hypothesis.
     flips: Vec<Isometry3<f64>>,
     symmetry: ObjectSymmetry,
+    /// The world's up direction in the camera frame, when known: a detection with no track
+    /// before it picks the upright one of the poses the model's symmetry makes equivalent.
+    up_in_camera: Option<Unit<Vector3<f64>>>,
 }
 
 /// A fine-stage-only track is kept from this fitness up (else coarse to fine).
@@ -137,6 +140,9 @@ const FULL_SUPPORT: f64 = 0.98;
 const VIEW_SAMPLE_POINTS: usize = 300;
 /// Smallest depth margin of the free-space check, metres.
 const VIEW_MARGIN_MIN_M: f64 = 0.008;
+/// The refinement of a symmetric copy may turn it this far (a 16-sided prism snaps to its
+/// facets, at most 11.25° away), radians; farther, it has left the copy.
+const COPY_SETTLE_RAD: f64 = 0.25;
 /// Two starts this close modulo the model's symmetry are the same start, radians.
 const SAME_START_RAD: f64 = 0.05;
 
@@ -166,6 +172,7 @@ impl ObjectTracker {
         Ok(Self {
             flips,
             symmetry,
+            up_in_camera: None,
             model,
             target,
             params,
@@ -180,6 +187,68 @@ impl ObjectTracker {
 
     pub fn model(&self) -> &ObjectModel {
         &self.model
+    }
+
+    /// The model's symmetry, as the tracker found it.
+    pub fn symmetry(&self) -> &ObjectSymmetry {
+        &self.symmetry
+    }
+
+    /// Sets the world's up direction in the camera frame (the camera's pose in the world
+    /// gives it). A first detection then returns the upright copy among the poses equivalent
+    /// under the model's symmetry (z up: a symmetric object rests on its base in the first
+    /// frame); without it, whichever copy registration found. A zero or non-finite vector
+    /// clears it.
+    pub fn set_up_in_camera(&mut self, up_in_camera: &Vector3<f64>) {
+        self.up_in_camera = up_in_camera
+            .iter()
+            .all(|v| v.is_finite())
+            .then(|| Unit::try_new(*up_in_camera, 1e-9))
+            .flatten();
+    }
+
+    /// The copy of a fresh detection the track continues with: the one nearest the last
+    /// tracked pose when there is one (a re-detection must not jump between equivalent poses),
+    /// else the upright one when the up direction is known, else the detection as it is. A
+    /// changed pose is refined once on the view (the sim's cylinders are 16-sided prisms, so a
+    /// turn about the axis moves the surface by up to 2 % of the radius).
+    fn canonical_copy(
+        &self,
+        points_in_camera: &[Point3<f64>],
+        estimate: PoseEstimate,
+    ) -> Result<PoseEstimate, GeometryError> {
+        if self.symmetry.is_asymmetric() {
+            return Ok(estimate);
+        }
+        let pose = estimate.camera_from_object;
+        let copy = match (&self.last, &self.up_in_camera) {
+            (Some(last), _) => self.symmetry.nearest_copy(&pose, &last.camera_from_object),
+            (None, Some(up)) => self.symmetry.upright_copy(&pose, up),
+            (None, None) => return Ok(estimate),
+        };
+        let change = pose.inverse() * copy;
+        if change.rotation.angle() < 1e-9 && change.translation.vector.norm() < 1e-12 {
+            return Ok(estimate);
+        }
+        let refined = lost_as_none(self.refine_on(
+            points_in_camera,
+            &copy.inverse(),
+            0.5 * self.voxel_m,
+            self.params.max_icp_points,
+        ))?;
+        Ok(match refined {
+            // The refinement may only settle the copy on the surface, not undo it.
+            Some(r)
+                if r.camera_from_object.rotation.angle_to(&copy.rotation) < COPY_SETTLE_RAD
+                    && r.fitness >= estimate.fitness - 0.05 =>
+            {
+                r
+            }
+            _ => PoseEstimate {
+                camera_from_object: copy,
+                ..estimate
+            },
+        })
     }
 
     /// Global registrations run so far (the first detection and every re-detection).
@@ -525,6 +594,7 @@ impl ObjectTracker {
             best: 0,
             required: 1,
         })?;
+        let estimate = self.canonical_copy(points_in_camera, estimate)?;
         self.previous = None;
         self.last = Some(estimate);
         Ok(estimate)
@@ -861,5 +931,88 @@ mod tests {
             Err(GeometryError::TooFewPoints { .. })
         ));
         assert_eq!(tracker.track(&[Point3::origin(); 3]).unwrap(), None);
+    }
+
+    /// A 4 × 6 × 10 cm box with its origin at the middle of its base: symmetric under its
+    /// three half turns, and a turned-over copy moves the origin by 10 cm.
+    fn based_box() -> ObjectModel {
+        ObjectModel::from_description(&ObjectDescription {
+            name: "box".into(),
+            mask_id: 1,
+            joint: "free".into(),
+            parent: String::new(),
+            pieces: vec![ObjectPiece {
+                shape: PieceShape::Box {
+                    half_extents: Vector3::new(0.02, 0.03, 0.05),
+                },
+                object_from_piece: Isometry3::translation(0.0, 0.0, 0.05),
+                collides: true,
+            }],
+        })
+        .unwrap()
+    }
+
+    /// A camera 0.75 m from the scene looking down at about 40° (optical frame: z forward,
+    /// y down).
+    fn camera_from_world() -> Isometry3<f64> {
+        let eye = Point3::new(0.0, -0.55, 0.5);
+        let forward = (Point3::new(0.0, 0.0, 0.05) - eye).normalize();
+        let x = forward.cross(&Vector3::z()).normalize();
+        let y = forward.cross(&x);
+        let rotation = nalgebra::Rotation3::from_matrix_unchecked(nalgebra::Matrix3::from_columns(
+            &[x, y, forward],
+        ));
+        Isometry3::from_parts(eye.into(), UnitQuaternion::from_rotation_matrix(&rotation))
+            .inverse()
+    }
+
+    #[test]
+    fn a_first_detection_is_upright_and_a_re_detection_keeps_the_copy_nearest_the_last_pose() {
+        let model = based_box();
+        let camera_from_world = camera_from_world();
+        let up = camera_from_world.rotation * Vector3::z();
+        let mut tracker = ObjectTracker::new(model.clone(), TrackerParams::default()).unwrap();
+        assert_eq!(tracker.symmetry().discrete.len(), 4);
+        tracker.set_up_in_camera(&up);
+        let truth = camera_from_world
+            * Isometry3::new(Vector3::new(0.02, 0.05, 0.0), Vector3::z() * 0.4);
+        let first = tracker.track(&view(&model, &truth)).unwrap().unwrap();
+        // Upright (z up), so the origin is the true one, not 10 cm above it.
+        let tilt = (first.camera_from_object.rotation * Vector3::z()).angle(&up);
+        let raw_mm = (first.camera_from_object.translation.vector - truth.translation.vector)
+            .norm()
+            * 1e3;
+        assert!(tilt.to_degrees() < 2.0 && raw_mm < 3.0, "tilt {tilt} rad, origin {raw_mm} mm");
+
+        // Re-detections from a last pose near each copy in turn: the one kept is the copy of
+        // the detection nearest the last pose (within the 4° the last pose is off by).
+        let symmetry = tracker.symmetry().clone();
+        let moved = camera_from_world
+            * Isometry3::new(Vector3::new(-0.1, 0.12, 0.0), Vector3::z() * 0.9);
+        let points = view(&model, &moved);
+        for s in &symmetry.discrete {
+            let last = symmetry.copy(&moved, s)
+                * Isometry3::new(Vector3::new(0.002, 0.0, -0.001), Vector3::new(0.04, 0.05, 0.0));
+            tracker.last = Some(PoseEstimate {
+                camera_from_object: last,
+                ..first
+            });
+            let detected = tracker.initialize(&points).unwrap();
+            let e = symmetry.pose_error(&detected.camera_from_object, &moved);
+            assert!(e.translation_m < 0.003 && e.rotation_rad < 0.03, "{e:?}");
+            let angle = detected.camera_from_object.rotation.angle_to(&last.rotation);
+            assert!(angle.to_degrees() < 5.0, "{angle} rad from the last pose (copy {s:?})");
+        }
+    }
+
+    #[test]
+    fn a_bad_up_direction_is_ignored() {
+        let mut tracker = ObjectTracker::new(based_box(), TrackerParams::default()).unwrap();
+        tracker.set_up_in_camera(&Vector3::new(f64::NAN, 0.0, 1.0));
+        assert!(tracker.up_in_camera.is_none());
+        tracker.set_up_in_camera(&Vector3::zeros());
+        assert!(tracker.up_in_camera.is_none());
+        tracker.set_up_in_camera(&Vector3::new(0.0, -2.0, 0.0));
+        assert!((tracker.up_in_camera.unwrap().y + 1.0).abs() < 1e-12);
     }
 }

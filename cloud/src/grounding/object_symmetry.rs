@@ -160,18 +160,31 @@ impl ObjectSymmetry {
         estimate: &Isometry3<f64>,
         reference: &Isometry3<f64>,
     ) -> SymmetricPoseError {
+        let r_x = (reference.inverse() * estimate).rotation;
+        let r_s = self.closest_symmetry(estimate, reference);
+        let origin = self.copy(reference, &r_s) * Point3::origin();
+        SymmetricPoseError {
+            translation_m: (estimate.translation.vector - origin.coords).norm(),
+            rotation_rad: r_s.angle_to(&r_x),
+        }
+    }
+
+    /// `pose ∘ S`: the copy of `pose` (`camera_from_object`) under the symmetry S, a rotation
+    /// about the centre. It puts the model's surface where `pose` puts it.
+    pub fn copy(&self, pose: &Isometry3<f64>, s: &UnitQuaternion<f64>) -> Isometry3<f64> {
+        pose * Isometry3::rotation_wrt_point(*s, self.center_in_object)
+    }
+
+    /// The symmetry S whose copy `reference ∘ S` is closest in rotation to `estimate`.
+    pub fn closest_symmetry(
+        &self,
+        estimate: &Isometry3<f64>,
+        reference: &Isometry3<f64>,
+    ) -> UnitQuaternion<f64> {
         // estimate = reference ∘ X; X's rotation R_X in the object frame.
         let r_x = (reference.inverse() * estimate).rotation;
-        let c = self.center_in_object.coords;
-        let error_with = |r_s: UnitQuaternion<f64>| {
-            let origin = reference * Point3::from(c - r_s * c);
-            SymmetricPoseError {
-                translation_m: (estimate.translation.vector - origin.coords).norm(),
-                rotation_rad: r_s.angle_to(&r_x),
-            }
-        };
         if self.spherical {
-            return error_with(r_x);
+            return r_x;
         }
         self.discrete
             .iter()
@@ -186,12 +199,69 @@ impl ObjectSymmetry {
                             std::f64::consts::PI,
                         )
                     });
-                    error_with(swing * r_x)
+                    swing * r_x
                 }
-                None => error_with(*d),
+                None => *d,
             })
-            .min_by(|a, b| a.rotation_rad.total_cmp(&b.rotation_rad))
-            .unwrap_or_else(|| error_with(UnitQuaternion::identity()))
+            .min_by(|a, b| a.angle_to(&r_x).total_cmp(&b.angle_to(&r_x)))
+            .unwrap_or_else(UnitQuaternion::identity)
+    }
+
+    /// Among the copies of `pose` under the symmetry, the one closest in rotation to
+    /// `reference` (re-detection: the copy nearest the last tracked pose, so the track does not
+    /// jump between equivalent poses).
+    pub fn nearest_copy(&self, pose: &Isometry3<f64>, reference: &Isometry3<f64>) -> Isometry3<f64> {
+        self.copy(pose, &self.closest_symmetry(reference, pose))
+    }
+
+    /// Among the copies of `pose` (`camera_from_object`) under the symmetry, the one whose
+    /// object z axis points most nearly along `up_in_camera` (the world's up direction in the
+    /// camera frame): the upright copy of an object the depth image cannot tell from its
+    /// turned-over self. Ties keep the smallest change (`pose` itself when it is upright).
+    pub fn upright_copy(
+        &self,
+        pose: &Isometry3<f64>,
+        up_in_camera: &Unit<Vector3<f64>>,
+    ) -> Isometry3<f64> {
+        // The up direction in the object frame of `pose`; S is chosen to bring S z closest to it.
+        let up = pose.rotation.inverse() * up_in_camera.into_inner();
+        let z = Vector3::z();
+        if self.spherical {
+            let s = UnitQuaternion::rotation_between(&z, &up).unwrap_or_else(|| {
+                UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI)
+            });
+            return self.copy(pose, &s);
+        }
+        const TIE: f64 = 1e-6;
+        let mut best: Option<(f64, f64, UnitQuaternion<f64>)> = None;
+        for d in &self.discrete {
+            let s = match &self.axis_in_object {
+                // S = T_θ ∘ D: (T_θ w)·up with w = D z is a(a·w)·up + cos θ (w⊥·up)
+                // + sin θ ((a × w)·up), largest at θ = atan2(B, A).
+                Some(axis) => {
+                    let a = axis.into_inner();
+                    let w = d * z;
+                    let w_perp = w - a * a.dot(&w);
+                    let (cos_part, sin_part) = (w_perp.dot(&up), a.cross(&w).dot(&up));
+                    let theta = if cos_part.hypot(sin_part) < 1e-9 {
+                        0.0
+                    } else {
+                        sin_part.atan2(cos_part)
+                    };
+                    UnitQuaternion::from_axis_angle(axis, theta) * d
+                }
+                None => *d,
+            };
+            let alignment = (s * z).dot(&up);
+            let change = s.angle();
+            let better = best.as_ref().is_none_or(|(b_align, b_change, _)| {
+                alignment > b_align + TIE || (alignment > b_align - TIE && change < *b_change)
+            });
+            if better {
+                best = Some((alignment, change, s));
+            }
+        }
+        best.map_or(*pose, |(_, _, s)| self.copy(pose, &s))
     }
 }
 
@@ -420,5 +490,138 @@ mod tests {
         // No symmetry: the plain angle.
         let e = ObjectSymmetry::none().pose_error(&(reference * turn), &reference);
         assert!((e.rotation_rad - 1.3).abs() < 1e-9);
+    }
+
+    /// A box with its origin at the middle of its base (as the sim's objects are), so a
+    /// turned-over copy moves the origin.
+    fn based_box() -> ObjectModel {
+        model(vec![(
+            PieceShape::Box {
+                half_extents: Vector3::new(0.02, 0.03, 0.05),
+            },
+            Isometry3::translation(0.0, 0.0, 0.05),
+        )])
+    }
+
+    /// The camera of the tests: 0.8 m from the scene, looking down at 50°.
+    fn camera_from_world() -> Isometry3<f64> {
+        let world_from_camera = Isometry3::face_towards(
+            &Point3::new(0.0, -0.5, 0.6),
+            &Point3::new(0.0, 0.1, 0.0),
+            &Vector3::z(),
+        );
+        // face_towards looks along +z with y up; the optical frame has y down.
+        (world_from_camera
+            * Isometry3::rotation(Vector3::z() * std::f64::consts::PI))
+        .inverse()
+    }
+
+    /// `pose` and `copy` put the model's surface in the same place.
+    fn same_surface(symmetry: &ObjectSymmetry, m: &ObjectModel, pose: &Isometry3<f64>, copy: &Isometry3<f64>) {
+        let e = symmetry.pose_error(copy, pose);
+        assert!(e.rotation_rad < 1e-6 && e.translation_m < 1e-9, "{e:?}");
+        let worst = m
+            .points_in_object
+            .points
+            .iter()
+            .step_by(7)
+            .map(|p| {
+                let q = copy * p;
+                m.points_in_object
+                    .points
+                    .iter()
+                    .map(|r| (pose * r - q).norm())
+                    .fold(f64::INFINITY, f64::min)
+            })
+            .fold(0.0, f64::max);
+        // Within the sample spacing of the model.
+        assert!(worst < 0.006, "surface moved {worst} m");
+    }
+
+    #[test]
+    fn the_upright_copy_has_z_up_and_the_same_surface() {
+        let camera_from_world = camera_from_world();
+        let up = Unit::new_normalize(camera_from_world.rotation * Vector3::z());
+        let world_z = |pose: &Isometry3<f64>| (camera_from_world.inverse() * pose).rotation * Vector3::z();
+        for (m, name) in [(based_box(), "box"), (cylinder(), "cylinder")] {
+            let symmetry = ObjectSymmetry::of(&m).unwrap();
+            // Turned over about x and about y, lying on its side (no copy is upright then).
+            for (world_from_object, upright) in [
+                (Isometry3::new(Vector3::new(0.05, 0.1, 0.1), Vector3::x() * std::f64::consts::PI), true),
+                (Isometry3::new(Vector3::new(0.0, 0.0, 0.1), Vector3::new(0.0, std::f64::consts::PI, 0.4)), true),
+                (Isometry3::new(Vector3::new(0.0, 0.0, 0.03), Vector3::x() * std::f64::consts::FRAC_PI_2), false),
+            ] {
+                let pose = camera_from_world * world_from_object;
+                let copy = symmetry.upright_copy(&pose, &up);
+                same_surface(&symmetry, &m, &pose, &copy);
+                if upright {
+                    assert!(world_z(&copy).z > 0.999, "{name}: {:?}", world_z(&copy));
+                }
+            }
+            // Already upright: kept as it is.
+            let pose = camera_from_world * Isometry3::new(Vector3::new(0.05, 0.1, 0.0), Vector3::z() * 0.3);
+            let copy = symmetry.upright_copy(&pose, &up);
+            assert!((pose.inverse() * copy).rotation.angle() < 1e-9, "{name}");
+        }
+        // A cylinder lying on its side with its axis along x of the object frame: the turn
+        // about the axis that brings z up.
+        let lying = model(vec![(
+            PieceShape::Cylinder {
+                radius: 0.03,
+                half_height: 0.08,
+            },
+            Isometry3::rotation(Vector3::y() * std::f64::consts::FRAC_PI_2),
+        )]);
+        let symmetry = ObjectSymmetry::of(&lying).unwrap();
+        assert!(symmetry.axis_in_object.unwrap().x.abs() > 0.999, "{symmetry:?}");
+        let pose = camera_from_world * Isometry3::new(Vector3::new(0.0, 0.0, 0.03), Vector3::x() * 2.0);
+        let copy = symmetry.upright_copy(&pose, &up);
+        same_surface(&symmetry, &lying, &pose, &copy);
+        assert!(world_z(&copy).z > 0.999, "{:?}", world_z(&copy));
+        // A ball: any rotation; the upright one keeps its centre.
+        let ball = model(vec![(PieceShape::Sphere { radius: 0.03 }, Isometry3::translation(0.0, 0.0, 0.03))]);
+        let symmetry = ObjectSymmetry::of(&ball).unwrap();
+        let pose = camera_from_world * Isometry3::new(Vector3::new(0.1, 0.0, 0.0), Vector3::new(1.0, 2.0, 0.5));
+        let copy = symmetry.upright_copy(&pose, &up);
+        assert!(world_z(&copy).z > 0.999);
+        let centre = |p: &Isometry3<f64>| p * symmetry.center_in_object;
+        assert!((centre(&copy) - centre(&pose)).norm() < 1e-9);
+    }
+
+    #[test]
+    fn the_nearest_copy_is_the_one_closest_to_the_last_pose() {
+        let camera_from_world = camera_from_world();
+        for m in [based_box(), cylinder()] {
+            let symmetry = ObjectSymmetry::of(&m).unwrap();
+            let last = camera_from_world * Isometry3::new(Vector3::new(0.05, 0.1, 0.0), Vector3::z() * 0.3);
+            // The object moved a little from the last pose; the detection returned a copy of
+            // the moved pose under each symmetry in turn (axial: also turned about the axis).
+            let moved = last * Isometry3::new(Vector3::new(0.004, -0.002, 0.001), Vector3::new(0.03, -0.02, 0.05));
+            let turns: Vec<UnitQuaternion<f64>> = symmetry
+                .discrete
+                .iter()
+                .flat_map(|d| {
+                    let axis = symmetry.axis_in_object;
+                    [0.0, 1.1, -2.5].map(move |t| match axis {
+                        Some(a) => UnitQuaternion::from_axis_angle(&a, t) * d,
+                        None => *d,
+                    })
+                })
+                .collect();
+            for s in &turns {
+                let detected = symmetry.copy(&moved, s);
+                let kept = symmetry.nearest_copy(&detected, &last);
+                same_surface(&symmetry, &m, &detected, &kept);
+                // The kept copy is the moved pose itself (up to the turn about the axis of an
+                // axial object, which moves no point of it): 3.4° and 4.6 mm from the last.
+                let e_moved = symmetry.pose_error(&kept, &moved);
+                assert!(e_moved.rotation_rad < 1e-6, "{e_moved:?}");
+                let angle = kept.rotation.angle_to(&last.rotation);
+                assert!(angle <= moved.rotation.angle_to(&last.rotation) + 1e-9, "{angle}");
+                // The origin lies on the axis of an axial object: no turn moves it.
+                assert!((kept.translation.vector - moved.translation.vector).norm() < 1e-9);
+                assert!((kept.translation.vector - last.translation.vector).norm() < 0.006);
+            }
+        }
     }
 }

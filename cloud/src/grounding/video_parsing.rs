@@ -65,6 +65,10 @@ pub struct VideoParsingParams {
     /// `voxel_size_m` anyway; at 640×480 and 0.7 m a pixel spans about 1.2 mm, so every
     /// second pixel (2.4 mm) keeps every 5 mm voxel filled at a quarter of the cost.
     pub sampling_width_px: usize,
+    /// Grasp markers from the gripper opening (see [`grip_markers`]): the fingers count as
+    /// closed on the object within this of their narrowest opening over the interval, metres.
+    /// `None` keeps the ε markers as they are.
+    pub grip_tolerance_m: Option<f64>,
 }
 
 impl Default for VideoParsingParams {
@@ -78,6 +82,7 @@ impl Default for VideoParsingParams {
             hand_entities: vec!["gripper".into(), "hand".into()],
             keep_initial_object_contacts: false,
             sampling_width_px: 320,
+            grip_tolerance_m: Some(0.002),
         }
     }
 }
@@ -155,6 +160,43 @@ pub fn contact_markers(distances_m: &[f64], epsilon_m: f64) -> Vec<(usize, usize
     intervals
 }
 
+/// Grasp markers from the gripper opening `openings` (metres per frame, `None` unknown) within
+/// the ε markers `[t_b, t_e]` of a hand–object pair. The ε threshold fires while the open
+/// fingers are lowered around the object (dist() is 3–17 mm for about half a second before
+/// they touch) and stays on while the opened fingers leave it; the fingers themselves tell when
+/// they hold it. With w the narrowest opening over the interval:
+///
+/// - when the fingers were open at t_b (wider than w + `tolerance_m`), t_b moves on to the
+///   first frame they are within `tolerance_m` of w (closed on the object);
+/// - t_e moves back to the first frame after that at which they open wider than w +
+///   `tolerance_m` again (the release), if that comes before t_e.
+///
+/// A contact made with closed fingers (a push) keeps its ε markers, as does one without a
+/// known opening. Returns the (possibly narrowed) markers, `t_b ≤ t_e`.
+pub fn grip_markers(
+    openings: &[Option<f64>],
+    t_b: usize,
+    t_e: usize,
+    tolerance_m: f64,
+) -> (usize, usize) {
+    let known = || {
+        (t_b..=t_e.min(openings.len().saturating_sub(1)))
+            .filter_map(|t| openings.get(t).copied().flatten().map(|w| (t, w)))
+    };
+    let Some(narrowest) = known().map(|(_, w)| w).min_by(f64::total_cmp) else {
+        return (t_b, t_e);
+    };
+    let closed = |w: f64| w <= narrowest + tolerance_m;
+    let begin = match known().next() {
+        Some((_, w)) if !closed(w) => known().find(|(_, w)| closed(*w)).map_or(t_b, |(t, _)| t),
+        _ => t_b,
+    };
+    let end = known()
+        .find(|(t, w)| *t > begin && !closed(*w))
+        .map_or(t_e, |(t, _)| t.min(t_e));
+    (begin, end.max(begin))
+}
+
 /// Length of the polyline through the known positions from index `from` to `to` (inclusive);
 /// unknown positions (`None`) are skipped.
 pub fn path_length(positions: &[Option<Point3<f64>>], from: usize, to: usize) -> f64 {
@@ -206,6 +248,8 @@ pub struct VideoParser {
     frame_indices: Vec<u64>,
     /// Hand position per frame (world frame when the camera pose is known).
     hand_positions: Vec<Option<Point3<f64>>>,
+    /// Gripper opening per frame: the width channel, else the thumb-tip to index-tip distance.
+    openings: Vec<Option<f64>>,
 }
 
 impl VideoParser {
@@ -277,6 +321,7 @@ impl VideoParser {
             pairs,
             frame_indices: Vec::new(),
             hand_positions: Vec::new(),
+            openings: Vec::new(),
         })
     }
 
@@ -367,6 +412,11 @@ impl VideoParser {
             None => p,
         });
         self.hand_positions.push(hand);
+        let opening = frame.gripper_width_m.or_else(|| {
+            let keypoints = frame.hand_keypoints_in_camera.as_ref()?;
+            Some((keypoints.get(4)? - keypoints.get(8)?).norm())
+        });
+        self.openings.push(opening.filter(|w| w.is_finite()));
         self.frame_indices.push(frame.index);
         Ok(())
     }
@@ -386,6 +436,12 @@ impl VideoParser {
                 if hand_path_m < self.params.gamma_m {
                     continue;
                 }
+                let (t_b, t_e) = match self.params.grip_tolerance_m {
+                    Some(tolerance) if pair.involves_hand => {
+                        grip_markers(&self.openings, t_b, t_e, tolerance)
+                    }
+                    _ => (t_b, t_e),
+                };
                 intervals.push(ContactInterval {
                     a: self.entities[pair.a].1.clone(),
                     b: self.entities[pair.b].1.clone(),
@@ -458,6 +514,36 @@ mod tests {
             })
             .collect();
         assert_eq!(contact_markers(&d, EPS), vec![(5, 10), (20, 25)]);
+    }
+
+    #[test]
+    fn grip_markers_follow_the_fingers() {
+        let tol = 0.002;
+        // Open at 8 cm, closing from frame 3, on the 4 cm object from frame 6 to 14, opening
+        // from frame 15; ε markers [2, 18].
+        let openings: Vec<Option<f64>> = (0..20)
+            .map(|t| {
+                Some(match t {
+                    0..=2 => 0.08,
+                    3..=5 => 0.08 - 0.012 * (t - 2) as f64,
+                    6..=14 => 0.0405 - 0.0001 * (t % 2) as f64,
+                    _ => 0.05 + 0.01 * (t - 15) as f64,
+                })
+            })
+            .collect();
+        assert_eq!(grip_markers(&openings, 2, 18, tol), (6, 15));
+        // Held to the end of the recording: the end stays.
+        assert_eq!(grip_markers(&openings[..14], 2, 13, tol), (6, 13));
+        // A push with closed fingers: both markers stay.
+        let closed = vec![Some(0.0); 20];
+        assert_eq!(grip_markers(&closed, 4, 12, tol), (4, 12));
+        // No opening known (a recording without the channel): unchanged.
+        assert_eq!(grip_markers(&[None; 20], 4, 12, tol), (4, 12));
+        assert_eq!(grip_markers(&[], 4, 12, tol), (4, 12));
+        // Unknown frames are skipped; a release after t_e leaves t_e.
+        let mut gaps = openings.clone();
+        gaps[6] = None;
+        assert_eq!(grip_markers(&gaps, 2, 12, tol), (7, 12));
     }
 
     #[test]

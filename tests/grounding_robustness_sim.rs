@@ -1,0 +1,62 @@
+//! Grounding under perturbed sensing (issue 4's robustness target): a sim demo recorded with
+//! 5 mm Gaussian depth noise and the objects half occluded in 20 % of the frames
+//! (`fmimic sim record --depth-noise-mm 5 --occlude 0.2`) is still grounded with the right
+//! segments, and its object tracks stay within 15 mm at the 95th percentile.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use fmimic_cloud::grounding::{GroundingParams, demo_metadata, demonstrator_entity, evaluate, ground};
+use fmimic_cloud::ingest::ChannelMap;
+use fmimic_cloud::reasoner::OfflineReasoner;
+
+fn record_perturbed(task: &str, seed: u64) -> std::path::PathBuf {
+    let path = std::env::temp_dir().join(format!(
+        "fmimic-robust-{}-{task}-{seed}.mcap",
+        std::process::id()
+    ));
+    let request = fmimic::sim::RecordRequest {
+        task,
+        variant: "seen",
+        seed,
+        width: 320,
+        height: 240,
+        fps: 10.0,
+        extra: &["--depth-noise-mm", "5", "--occlude", "0.2"],
+    };
+    assert!(
+        fmimic::sim::record(&request, &path).unwrap(),
+        "{task}: demonstrator failed"
+    );
+    path
+}
+
+fn occluded_frames(path: &std::path::Path) -> usize {
+    let metadata = fmimic_cloud::ingest::read_metadata(path, "fmimic")
+        .unwrap()
+        .unwrap();
+    let p: serde_json::Value = serde_json::from_str(&metadata["perturbation"]).unwrap();
+    p["occluded_frames"].as_array().unwrap().len()
+}
+
+#[test]
+fn noisy_half_occluded_demos_are_tracked_within_15_mm_p95() {
+    for (task, seed) in [("stack_block", 0), ("put_fruit_on_plate", 1)] {
+        let path = record_perturbed(task, seed);
+        let params = GroundingParams::default();
+        let (demo, timings) = ground(&path, None, &params, &OfflineReasoner::default()).unwrap();
+        let metadata = demo_metadata(&path).unwrap();
+        let frames = metadata.frames.unwrap() as usize;
+        let occluded = occluded_frames(&path);
+        assert!(
+            occluded * 10 >= frames && occluded * 10 <= frames * 4,
+            "{task}: {occluded} of {frames} frames occluded"
+        );
+        let hand = demonstrator_entity(&metadata, &params.video).unwrap();
+        let e = evaluate(&path, &demo, timings, &hand, &ChannelMap::default()).unwrap();
+        assert!(e.segments.labels_correct, "{task}: {:?}", e.segments);
+        let t = e.tracking.translation_mm;
+        assert!(t.count > 20, "{task}: {t:?}");
+        assert!(t.p95 <= 15.0, "{task}: translation {t:?}");
+        std::fs::remove_file(&path).ok();
+    }
+}
