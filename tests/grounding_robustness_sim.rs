@@ -5,7 +5,9 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use fmimic_cloud::grounding::{GroundingParams, demo_metadata, demonstrator_entity, evaluate, ground};
+use fmimic_cloud::grounding::{
+    GroundingParams, demo_metadata, demonstrator_entity, evaluate, ground,
+};
 use fmimic_cloud::ingest::ChannelMap;
 use fmimic_cloud::reasoner::OfflineReasoner;
 

@@ -959,11 +959,11 @@ mod tests {
         let forward = (Point3::new(0.0, 0.0, 0.05) - eye).normalize();
         let x = forward.cross(&Vector3::z()).normalize();
         let y = forward.cross(&x);
-        let rotation = nalgebra::Rotation3::from_matrix_unchecked(nalgebra::Matrix3::from_columns(
-            &[x, y, forward],
-        ));
-        Isometry3::from_parts(eye.into(), UnitQuaternion::from_rotation_matrix(&rotation))
-            .inverse()
+        let rotation =
+            nalgebra::Rotation3::from_matrix_unchecked(nalgebra::Matrix3::from_columns(&[
+                x, y, forward,
+            ]));
+        Isometry3::from_parts(eye.into(), UnitQuaternion::from_rotation_matrix(&rotation)).inverse()
     }
 
     #[test]
@@ -974,25 +974,30 @@ mod tests {
         let mut tracker = ObjectTracker::new(model.clone(), TrackerParams::default()).unwrap();
         assert_eq!(tracker.symmetry().discrete.len(), 4);
         tracker.set_up_in_camera(&up);
-        let truth = camera_from_world
-            * Isometry3::new(Vector3::new(0.02, 0.05, 0.0), Vector3::z() * 0.4);
+        let truth =
+            camera_from_world * Isometry3::new(Vector3::new(0.02, 0.05, 0.0), Vector3::z() * 0.4);
         let first = tracker.track(&view(&model, &truth)).unwrap().unwrap();
         // Upright (z up), so the origin is the true one, not 10 cm above it.
         let tilt = (first.camera_from_object.rotation * Vector3::z()).angle(&up);
-        let raw_mm = (first.camera_from_object.translation.vector - truth.translation.vector)
-            .norm()
-            * 1e3;
-        assert!(tilt.to_degrees() < 2.0 && raw_mm < 3.0, "tilt {tilt} rad, origin {raw_mm} mm");
+        let raw_mm =
+            (first.camera_from_object.translation.vector - truth.translation.vector).norm() * 1e3;
+        assert!(
+            tilt.to_degrees() < 2.0 && raw_mm < 3.0,
+            "tilt {tilt} rad, origin {raw_mm} mm"
+        );
 
         // Re-detections from a last pose near each copy in turn: the one kept is the copy of
         // the detection nearest the last pose (within the 4° the last pose is off by).
         let symmetry = tracker.symmetry().clone();
-        let moved = camera_from_world
-            * Isometry3::new(Vector3::new(-0.1, 0.12, 0.0), Vector3::z() * 0.9);
+        let moved =
+            camera_from_world * Isometry3::new(Vector3::new(-0.1, 0.12, 0.0), Vector3::z() * 0.9);
         let points = view(&model, &moved);
         for s in &symmetry.discrete {
             let last = symmetry.copy(&moved, s)
-                * Isometry3::new(Vector3::new(0.002, 0.0, -0.001), Vector3::new(0.04, 0.05, 0.0));
+                * Isometry3::new(
+                    Vector3::new(0.002, 0.0, -0.001),
+                    Vector3::new(0.04, 0.05, 0.0),
+                );
             tracker.last = Some(PoseEstimate {
                 camera_from_object: last,
                 ..first
@@ -1000,8 +1005,14 @@ mod tests {
             let detected = tracker.initialize(&points).unwrap();
             let e = symmetry.pose_error(&detected.camera_from_object, &moved);
             assert!(e.translation_m < 0.003 && e.rotation_rad < 0.03, "{e:?}");
-            let angle = detected.camera_from_object.rotation.angle_to(&last.rotation);
-            assert!(angle.to_degrees() < 5.0, "{angle} rad from the last pose (copy {s:?})");
+            let angle = detected
+                .camera_from_object
+                .rotation
+                .angle_to(&last.rotation);
+            assert!(
+                angle.to_degrees() < 5.0,
+                "{angle} rad from the last pose (copy {s:?})"
+            );
         }
     }
 

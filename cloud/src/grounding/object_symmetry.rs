@@ -210,7 +210,11 @@ impl ObjectSymmetry {
     /// Among the copies of `pose` under the symmetry, the one closest in rotation to
     /// `reference` (re-detection: the copy nearest the last tracked pose, so the track does not
     /// jump between equivalent poses).
-    pub fn nearest_copy(&self, pose: &Isometry3<f64>, reference: &Isometry3<f64>) -> Isometry3<f64> {
+    pub fn nearest_copy(
+        &self,
+        pose: &Isometry3<f64>,
+        reference: &Isometry3<f64>,
+    ) -> Isometry3<f64> {
         self.copy(pose, &self.closest_symmetry(reference, pose))
     }
 
@@ -511,13 +515,16 @@ mod tests {
             &Vector3::z(),
         );
         // face_towards looks along +z with y up; the optical frame has y down.
-        (world_from_camera
-            * Isometry3::rotation(Vector3::z() * std::f64::consts::PI))
-        .inverse()
+        (world_from_camera * Isometry3::rotation(Vector3::z() * std::f64::consts::PI)).inverse()
     }
 
     /// `pose` and `copy` put the model's surface in the same place.
-    fn same_surface(symmetry: &ObjectSymmetry, m: &ObjectModel, pose: &Isometry3<f64>, copy: &Isometry3<f64>) {
+    fn same_surface(
+        symmetry: &ObjectSymmetry,
+        m: &ObjectModel,
+        pose: &Isometry3<f64>,
+        copy: &Isometry3<f64>,
+    ) {
         let e = symmetry.pose_error(copy, pose);
         assert!(e.rotation_rad < 1e-6 && e.translation_m < 1e-9, "{e:?}");
         let worst = m
@@ -542,14 +549,33 @@ mod tests {
     fn the_upright_copy_has_z_up_and_the_same_surface() {
         let camera_from_world = camera_from_world();
         let up = Unit::new_normalize(camera_from_world.rotation * Vector3::z());
-        let world_z = |pose: &Isometry3<f64>| (camera_from_world.inverse() * pose).rotation * Vector3::z();
+        let world_z =
+            |pose: &Isometry3<f64>| (camera_from_world.inverse() * pose).rotation * Vector3::z();
         for (m, name) in [(based_box(), "box"), (cylinder(), "cylinder")] {
             let symmetry = ObjectSymmetry::of(&m).unwrap();
             // Turned over about x and about y, lying on its side (no copy is upright then).
             for (world_from_object, upright) in [
-                (Isometry3::new(Vector3::new(0.05, 0.1, 0.1), Vector3::x() * std::f64::consts::PI), true),
-                (Isometry3::new(Vector3::new(0.0, 0.0, 0.1), Vector3::new(0.0, std::f64::consts::PI, 0.4)), true),
-                (Isometry3::new(Vector3::new(0.0, 0.0, 0.03), Vector3::x() * std::f64::consts::FRAC_PI_2), false),
+                (
+                    Isometry3::new(
+                        Vector3::new(0.05, 0.1, 0.1),
+                        Vector3::x() * std::f64::consts::PI,
+                    ),
+                    true,
+                ),
+                (
+                    Isometry3::new(
+                        Vector3::new(0.0, 0.0, 0.1),
+                        Vector3::new(0.0, std::f64::consts::PI, 0.4),
+                    ),
+                    true,
+                ),
+                (
+                    Isometry3::new(
+                        Vector3::new(0.0, 0.0, 0.03),
+                        Vector3::x() * std::f64::consts::FRAC_PI_2,
+                    ),
+                    false,
+                ),
             ] {
                 let pose = camera_from_world * world_from_object;
                 let copy = symmetry.upright_copy(&pose, &up);
@@ -559,7 +585,8 @@ mod tests {
                 }
             }
             // Already upright: kept as it is.
-            let pose = camera_from_world * Isometry3::new(Vector3::new(0.05, 0.1, 0.0), Vector3::z() * 0.3);
+            let pose = camera_from_world
+                * Isometry3::new(Vector3::new(0.05, 0.1, 0.0), Vector3::z() * 0.3);
             let copy = symmetry.upright_copy(&pose, &up);
             assert!((pose.inverse() * copy).rotation.angle() < 1e-9, "{name}");
         }
@@ -573,15 +600,23 @@ mod tests {
             Isometry3::rotation(Vector3::y() * std::f64::consts::FRAC_PI_2),
         )]);
         let symmetry = ObjectSymmetry::of(&lying).unwrap();
-        assert!(symmetry.axis_in_object.unwrap().x.abs() > 0.999, "{symmetry:?}");
-        let pose = camera_from_world * Isometry3::new(Vector3::new(0.0, 0.0, 0.03), Vector3::x() * 2.0);
+        assert!(
+            symmetry.axis_in_object.unwrap().x.abs() > 0.999,
+            "{symmetry:?}"
+        );
+        let pose =
+            camera_from_world * Isometry3::new(Vector3::new(0.0, 0.0, 0.03), Vector3::x() * 2.0);
         let copy = symmetry.upright_copy(&pose, &up);
         same_surface(&symmetry, &lying, &pose, &copy);
         assert!(world_z(&copy).z > 0.999, "{:?}", world_z(&copy));
         // A ball: any rotation; the upright one keeps its centre.
-        let ball = model(vec![(PieceShape::Sphere { radius: 0.03 }, Isometry3::translation(0.0, 0.0, 0.03))]);
+        let ball = model(vec![(
+            PieceShape::Sphere { radius: 0.03 },
+            Isometry3::translation(0.0, 0.0, 0.03),
+        )]);
         let symmetry = ObjectSymmetry::of(&ball).unwrap();
-        let pose = camera_from_world * Isometry3::new(Vector3::new(0.1, 0.0, 0.0), Vector3::new(1.0, 2.0, 0.5));
+        let pose = camera_from_world
+            * Isometry3::new(Vector3::new(0.1, 0.0, 0.0), Vector3::new(1.0, 2.0, 0.5));
         let copy = symmetry.upright_copy(&pose, &up);
         assert!(world_z(&copy).z > 0.999);
         let centre = |p: &Isometry3<f64>| p * symmetry.center_in_object;
@@ -593,10 +628,15 @@ mod tests {
         let camera_from_world = camera_from_world();
         for m in [based_box(), cylinder()] {
             let symmetry = ObjectSymmetry::of(&m).unwrap();
-            let last = camera_from_world * Isometry3::new(Vector3::new(0.05, 0.1, 0.0), Vector3::z() * 0.3);
+            let last = camera_from_world
+                * Isometry3::new(Vector3::new(0.05, 0.1, 0.0), Vector3::z() * 0.3);
             // The object moved a little from the last pose; the detection returned a copy of
             // the moved pose under each symmetry in turn (axial: also turned about the axis).
-            let moved = last * Isometry3::new(Vector3::new(0.004, -0.002, 0.001), Vector3::new(0.03, -0.02, 0.05));
+            let moved = last
+                * Isometry3::new(
+                    Vector3::new(0.004, -0.002, 0.001),
+                    Vector3::new(0.03, -0.02, 0.05),
+                );
             let turns: Vec<UnitQuaternion<f64>> = symmetry
                 .discrete
                 .iter()
@@ -617,7 +657,10 @@ mod tests {
                 let e_moved = symmetry.pose_error(&kept, &moved);
                 assert!(e_moved.rotation_rad < 1e-6, "{e_moved:?}");
                 let angle = kept.rotation.angle_to(&last.rotation);
-                assert!(angle <= moved.rotation.angle_to(&last.rotation) + 1e-9, "{angle}");
+                assert!(
+                    angle <= moved.rotation.angle_to(&last.rotation) + 1e-9,
+                    "{angle}"
+                );
                 // The origin lies on the axis of an axial object: no turn moves it.
                 assert!((kept.translation.vector - moved.translation.vector).norm() < 1e-9);
                 assert!((kept.translation.vector - last.translation.vector).norm() < 0.006);
