@@ -5,7 +5,7 @@
 //! - **Grasp phase**: the master keypoint is the gripper pose on the master object x_C^G. The
 //!   paper takes it at the contact t_b; at ε = 2 cm that is the pre-grasp pose of a gripper,
 //!   so we take it when the grasp is made — the first frame the object moves with the gripper
-//!   (more than 5 mm from its pose at t_b), or, for an object that does not move, the frame of
+//!   (more than 5 mm from its pose at t_b, at its origin or at the gripper), or, for an object that does not move, the frame of
 //!   the gripper's closest approach. The approach before it (the last `approach_path_m` of the
 //!   gripper's path) is kept as waypoints in that frame.
 //! - **Manipulation phase** (tool O_s on target O_m): c_s is the point of O_s^{t_b} nearest
@@ -198,9 +198,16 @@ pub fn grasp_interaction(
     let hand = view.track(&s.slave)?;
     let object = view.track(&s.master)?;
     let at_begin = view.pose(&s.master, s.begin_frame)?.pose;
+    // How far the object moved since t_b, at its origin and where the gripper holds it: a door
+    // turning about its hinge barely moves its origin (on the hinge axis), its handle a lot.
     let moved = frames_between(object, s.begin_frame, s.end_frame)
-        .find(|(_, p)| {
-            (p.pose.translation.vector - at_begin.translation.vector).norm() > params.grasp_motion_m
+        .find(|(f, p)| {
+            let at_origin = (p.pose.translation.vector - at_begin.translation.vector).norm();
+            let at_gripper = view.pose(&s.slave, *f).map_or(0.0, |g| {
+                let h = Point3::from(g.pose.translation.vector);
+                (p.pose * at_begin.inverse() * h - h).norm()
+            });
+            at_origin.max(at_gripper) > params.grasp_motion_m
         })
         .map(|(f, _)| f);
     let frame = match moved {

@@ -29,6 +29,7 @@ use super::failure_correction::{Failure, Recovery, back_off, correct};
 use super::feasibility::{FeasibilityParams, feasibility, rank};
 use super::grasp_candidates::{GraspPad, grasp_candidates};
 use super::high_level_plan::high_level_plan;
+use super::pose_filter::{PoseFilterParams, filtered};
 use super::pose_variants::{apply_to_observation, scene_variants};
 use super::retrieval::{RetrievalParams, Retrieved, retrieve_skill};
 use super::run_log::{RunLog, Topic};
@@ -54,6 +55,8 @@ pub struct ExecutorParams {
     pub adapt: AdaptParams,
     pub feasibility: FeasibilityParams,
     pub monitor: MonitorParams,
+    /// Observations averaged into each planning observation (`pose_filter.rs`).
+    pub pose_filter: PoseFilterParams,
 }
 
 impl Default for ExecutorParams {
@@ -68,6 +71,7 @@ impl Default for ExecutorParams {
             adapt: AdaptParams::default(),
             feasibility: FeasibilityParams::default(),
             monitor: MonitorParams::default(),
+            pose_filter: PoseFilterParams::default(),
         }
     }
 }
@@ -277,11 +281,19 @@ impl Run<'_> {
         }
     }
 
+    /// A fresh observation of the (static) scene, object poses filtered over
+    /// `params.pose_filter.observations` replies (`pose_filter.rs`).
     fn observe(&mut self, subtask: &str) -> Result<Observation, ExecutorError> {
-        let mut o = self.robot.observe().map_err(Self::robot_err(subtask))?;
+        let n = self.params.pose_filter.observations.max(1);
+        let mut samples = Vec::with_capacity(n);
+        for _ in 0..n {
+            samples.push(self.robot.observe().map_err(Self::robot_err(subtask))?);
+        }
+        let mut o =
+            filtered(&samples, self.params.pose_filter.gate_m).ok_or(ExecutorError::EmptyScene)?;
         self.log.put(
             Topic::Observations,
-            &serde_json::json!({ "subtask": subtask, "observe": &o }),
+            &serde_json::json!({ "subtask": subtask, "observe": &o, "averaged": n }),
         );
         apply_to_observation(&mut o, &self.variants);
         Ok(o)
