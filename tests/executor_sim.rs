@@ -102,6 +102,15 @@ fn take_lid_off_saucepan_runs_on_new_seeds() {
     assert!(ok.iter().filter(|s| **s).count() >= 2, "{ok:?}");
 }
 
+// A hinged door (origin on its hinge axis) from one demo: the grasp frame is taken when the
+// handle starts to move, so the approach comes down onto the handle and the pull follows the
+// whole arc. Seeds 1000–1002 with perception noise: at least two of three open it past 45°.
+#[test]
+fn open_door_runs_on_new_seeds() {
+    let ok = run_seeds("open_door", "open the door", 1000..1003);
+    assert!(ok.iter().filter(|s| **s).count() >= 2, "{ok:?}");
+}
+
 /// A robot whose first grasp slips: the fingers close on nothing once, the sim runs the rest.
 struct FirstGraspMisses<R> {
     inner: R,

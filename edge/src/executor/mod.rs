@@ -6,6 +6,7 @@
 //! One file per step of the paper.
 
 mod collision_shapes;
+mod contact_search;
 mod error;
 mod execute;
 mod failure_correction;
@@ -21,6 +22,7 @@ mod skill_source;
 mod trajectory_candidates;
 
 pub use collision_shapes::{GripperGeometry, SceneShape, gripper_collisions, scene_shapes};
+pub use contact_search::{ContactSearchParams, offset_pose, shortfall, spiral_offsets};
 pub use error::ExecutorError;
 pub use execute::{
     FollowCheck, MonitorParams, execute_steps, follow_check, grasp_encloses, holding, observed_pose,

@@ -9,7 +9,7 @@ use std::cell::RefCell;
 use std::collections::{BTreeMap, BTreeSet};
 use std::time::Instant;
 
-use nalgebra::Isometry3;
+use nalgebra::{Isometry3, Translation3, Vector3};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
@@ -22,6 +22,7 @@ use fmimic_shared::text::TextEmbedder;
 use fmimic_shared::validate::SCHEMA_VERSION;
 
 use super::collision_shapes::scene_shapes;
+use super::contact_search::{ContactSearchParams, offset_pose, shortfall, spiral_offsets};
 use super::execute::{
     MonitorParams, execute_steps, follow_check, grasp_encloses, holding, observed_pose,
 };
@@ -57,6 +58,8 @@ pub struct ExecutorParams {
     pub monitor: MonitorParams,
     /// Observations averaged into each planning observation (`pose_filter.rs`).
     pub pose_filter: PoseFilterParams,
+    /// The search where a high-precision skill's motion is blocked (`contact_search.rs`).
+    pub contact_search: ContactSearchParams,
 }
 
 impl Default for ExecutorParams {
@@ -72,6 +75,7 @@ impl Default for ExecutorParams {
             feasibility: FeasibilityParams::default(),
             monitor: MonitorParams::default(),
             pose_filter: PoseFilterParams::default(),
+            contact_search: ContactSearchParams::default(),
         }
     }
 }
@@ -297,6 +301,98 @@ impl Run<'_> {
         );
         apply_to_observation(&mut o, &self.variants);
         Ok(o)
+    }
+
+    /// Runs `steps` one by one; the first motion that stops short of its pose along its
+    /// direction (`contact_search::shortfall`) is followed by a spiral search across it, and
+    /// the steps after it run shifted by the offset where the TCP moved on. Returns the last
+    /// observation and that offset (zero when nothing was blocked or nothing found).
+    fn execute_searching(
+        &mut self,
+        subtask: &str,
+        steps: &[RobotStep],
+    ) -> Result<(Observation, [f64; 3]), ExecutorError> {
+        let p = self.params.contact_search;
+        let (v, w) = (
+            self.params.feasibility.linear_speed_m_s,
+            self.params.feasibility.angular_speed_rad_s,
+        );
+        let mut offset = Vector3::zeros();
+        let mut searched = false;
+        let mut last = self.robot.observe().map_err(Self::robot_err(subtask))?;
+        let mut from = last.gripper.world_from_gripper;
+        for step in steps {
+            let step = shifted(std::slice::from_ref(step), offset.into())
+                .pop()
+                .unwrap_or_else(|| step.clone());
+            last = execute_steps(
+                &mut *self.robot,
+                subtask,
+                &[step.clone()],
+                v,
+                w,
+                &mut self.log,
+            )
+            .map_err(Self::robot_err(subtask))?;
+            let RobotStep::MoveTo {
+                world_from_gripper: goal,
+                ..
+            } = &step
+            else {
+                continue;
+            };
+            let reached = last.gripper.world_from_gripper;
+            let blocked =
+                shortfall(&from, goal, &reached).filter(|(short, _)| *short > p.blocked_m);
+            from = *goal;
+            let (false, Some((short, dir))) = (searched, blocked) else {
+                continue;
+            };
+            searched = true;
+            let contact = reached.translation.vector;
+            let press =
+                Isometry3::from_parts(Translation3::from(contact + dir * p.press_m), goal.rotation);
+            let probes = spiral_offsets(&dir, &p);
+            let mut found = None;
+            for (k, o) in probes.iter().enumerate() {
+                let probe = RobotStep::MoveTo {
+                    world_from_gripper: offset_pose(&press, o),
+                    label: "contact search".into(),
+                };
+                let obs = execute_steps(&mut *self.robot, subtask, &[probe], v, w, &mut self.log)
+                    .map_err(Self::robot_err(subtask))?;
+                let moved_on =
+                    (obs.gripper.world_from_gripper.translation.vector - contact).dot(&dir);
+                last = obs;
+                if moved_on >= p.entered_m {
+                    found = Some((k, *o));
+                    break;
+                }
+            }
+            self.log.put(
+                Topic::Events,
+                &serde_json::json!({ "subtask": subtask, "contact_search": {
+                    "short_m": short, "probes": found.map_or(probes.len(), |(k, _)| k + 1),
+                    "found_offset_m": found.map(|(_, o)| [o.x, o.y, o.z]) } }),
+            );
+            if let Some((_, o)) = found {
+                offset += o;
+                last = execute_steps(
+                    &mut *self.robot,
+                    subtask,
+                    &[RobotStep::MoveTo {
+                        world_from_gripper: offset_pose(goal, &o),
+                        label: "insert".into(),
+                    }],
+                    v,
+                    w,
+                    &mut self.log,
+                )
+                .map_err(Self::robot_err(subtask))?;
+            }
+        }
+        apply_to_observation(&mut last, &self.variants);
+        Ok((last, offset.into()))
     }
 
     fn run(&mut self) -> Result<(), ExecutorError> {
@@ -655,13 +751,21 @@ impl Run<'_> {
                             .iter()
                             .position(|s| matches!(s, RobotStep::SetGripper { width_m, .. } if *width_m >= open))
                             .unwrap_or(steps.len());
-                        let before = match exec(self, &steps[..cut]) {
+                        // A high-precision skill searches where its motion is blocked
+                        // (`contact_search.rs`); the rest of it runs shifted by what it found.
+                        let run_before = if content.high_precision {
+                            self.execute_searching(subtask, &steps[..cut])
+                        } else {
+                            exec(self, &steps[..cut]).map(|o| (o, [0.0; 3]))
+                        };
+                        let (before, found) = match run_before {
                             Ok(o) => o,
                             Err(e) => {
                                 failed(self, e.to_string(), corrections[i]);
                                 return Err(e);
                             }
                         };
+                        let after_steps = shifted(&steps[cut..], found);
                         let check = match &held {
                             Some(h)
                                 if h.encloses
@@ -696,7 +800,7 @@ impl Run<'_> {
                             _ => None,
                         };
                         if check.is_none() {
-                            if let Err(e) = exec(self, &steps[cut..]) {
+                            if let Err(e) = exec(self, &after_steps) {
                                 failed(self, e.to_string(), corrections[i]);
                                 return Err(e);
                             }
