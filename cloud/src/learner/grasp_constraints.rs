@@ -132,6 +132,28 @@ fn axial_region(
     }))
 }
 
+/// A parallel-jaw grasp turned half about its approach axis (z) is the same grasp: the fingers
+/// swap. Each grasp is taken in whichever of its two forms is nearer the first grasp's
+/// rotation, so that averaging two demos that held a handle the same way but with the gripper
+/// turned 180° gives that grasp, not one turned 90° (closing along the handle).
+pub fn fold_finger_swaps(grasps: &[Isometry3<f64>]) -> Vec<Isometry3<f64>> {
+    let Some(reference) = grasps.first().map(|g| g.rotation) else {
+        return Vec::new();
+    };
+    let swap = Isometry3::from_parts(Translation3::identity(), rz(std::f64::consts::PI));
+    grasps
+        .iter()
+        .map(|g| {
+            let swapped = g * swap;
+            if swapped.rotation.angle_to(&reference) < g.rotation.angle_to(&reference) {
+                swapped
+            } else {
+                *g
+            }
+        })
+        .collect()
+}
+
 /// The region of one group of grasps (`grasps`: every grasp frame, `group.members` their T_n).
 pub fn grasp_region(
     group: &GraspGroup,
@@ -144,6 +166,7 @@ pub fn grasp_region(
         .filter(|g| group.members.contains(&g.index))
         .map(|g| g.object_from_keypoint)
         .collect();
+    let members = fold_finger_swaps(&members);
     if let Some(region) = axial_region(group, index, &members, object)? {
         return Ok(region);
     }
@@ -201,20 +224,55 @@ mod tests {
             members: vec![1, 2, 3, 4],
         };
         let region = grasp_region(&group, 0, &grasps, &cup()).unwrap();
+        // The grasp at 2.4 rad is the one at 2.4 − π with the fingers swapped: −1.0 .. 1.3.
         let [lo, hi] = region.rotation_bounds_rad[2];
-        assert!((hi - lo - 3.4).abs() < 1e-9, "{lo} {hi}");
-        // Every demonstrated grasp is inside the region …
+        assert!((hi - lo - 2.3).abs() < 1e-9, "{lo} {hi}");
+        // Every demonstrated grasp is inside the region (up to the finger swap) …
+        let swap = Isometry3::from_parts(Translation3::identity(), rz(std::f64::consts::PI));
         for g in &grasps {
             let found = (0..=200).any(|k| {
                 let p = region.grasp_at([0.5, 0.5, 0.5, 0.5, 0.5, k as f64 / 200.0]);
-                (p.translation.vector - g.object_from_keypoint.translation.vector).norm() < 0.002
-                    && p.rotation.angle_to(&g.object_from_keypoint.rotation) < 0.03
+                [g.object_from_keypoint, g.object_from_keypoint * swap]
+                    .iter()
+                    .any(|g| {
+                        (p.translation.vector - g.translation.vector).norm() < 0.002
+                            && p.rotation.angle_to(&g.rotation) < 0.03
+                    })
             });
             assert!(found, "grasp T{} not in the region", g.index);
         }
         // … and a sample from it is a wall grasp: 6 cm up, on the axis.
         let p = region.grasp_at([0.5, 0.5, 0.5, 0.5, 0.5, 0.3]);
         assert!((p.translation.z - 0.06).abs() < 1e-9);
+    }
+
+    #[test]
+    fn grasps_turned_half_about_the_approach_are_one_grasp() {
+        // A handle grasped from above, closing along the object's x, by two demos whose
+        // grippers are turned 180° about the approach: the region is that grasp, not the
+        // average turned 90° (closing along the handle).
+        let down = UnitQuaternion::from_euler_angles(std::f64::consts::PI, 0.0, 0.0);
+        let g = |index: u32, yaw: f64, y: f64| KeypointFrame {
+            index,
+            object: "cup".into(),
+            object_from_keypoint: Isometry3::from_parts(
+                Translation3::new(0.05, y, 0.2),
+                down * rz(std::f64::consts::FRAC_PI_2 + yaw),
+            ),
+        };
+        let grasps = [g(1, 0.0, 0.20), g(2, std::f64::consts::PI, 0.19)];
+        let group = GraspGroup {
+            part: "top".into(),
+            members: vec![1, 2],
+        };
+        let region = grasp_region(&group, 0, &grasps, &cup()).unwrap();
+        let c = region.grasp_at([0.5; 6]);
+        let closing = c.rotation * Vector3::y();
+        let first = grasps[0].object_from_keypoint.rotation * Vector3::y();
+        assert!(closing.dot(&first).abs() > 0.999, "closing axis {closing}");
+        assert!((c.translation.y - 0.195).abs() < 1e-6);
+        let [lo, hi] = region.rotation_bounds_rad[2];
+        assert!(hi - lo < 1e-6, "yaw range {lo}..{hi}");
     }
 
     #[test]

@@ -2,7 +2,8 @@
 //! completion is evaluated through real-time object pose data analysis"): the chosen
 //! candidate's steps go to the robot one by one; the object poses it reports are checked —
 //! a grasp that encloses its object must hold it, and a held object must follow the gripper
-//! (its pose stays gripper · object_from_gripper⁻¹) until it is released.
+//! (the object's point that was at the TCP when it was grasped stays at the TCP) until it is
+//! released.
 
 use nalgebra::Isometry3;
 use serde::Serialize;
@@ -128,7 +129,14 @@ pub fn follow_check(
 ) -> Result<FollowCheck, ExecutorError> {
     let observed = observed_pose(observation, object)?;
     let expected = observation.gripper.world_from_gripper * object_from_gripper.inverse();
-    let error_m = (expected.translation.vector - observed.translation.vector).norm();
+    // Measured where the fingers hold it: the object's point that was at the TCP must still be
+    // there. A hinged door's origin is on its hinge, 20 cm from the handle, so a few degrees of
+    // twist of the handle between the pads (harmless) would move its origin by centimetres.
+    let held_point = nalgebra::Point3::from(object_from_gripper.translation.vector);
+    let error_m = (observed * held_point
+        - observation.gripper.world_from_gripper.translation.vector)
+        .coords
+        .norm();
     Ok(FollowCheck {
         expected_world_from_object: expected,
         observed_world_from_object: observed,
