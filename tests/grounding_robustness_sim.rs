@@ -44,23 +44,22 @@ fn occluded_frames(path: &std::path::Path) -> usize {
 fn noisy_half_occluded_demos_are_tracked_within_15_mm_p95() {
     // Measured with `fmimic ground --eval` on this recording: 19 of 82 frames occluded, labels
     // right, boundary error 1 frame, object translation 1.9 / 11.7 mm (median / p95).
-    for (task, seed) in [("stack_block", 0)] {
-        let path = record_perturbed(task, seed);
-        let params = GroundingParams::default();
-        let (demo, timings) = ground(&path, None, &params, &OfflineReasoner::default()).unwrap();
-        let metadata = demo_metadata(&path).unwrap();
-        let frames = metadata.frames.unwrap() as usize;
-        let occluded = occluded_frames(&path);
-        assert!(
-            occluded * 10 >= frames && occluded * 10 <= frames * 4,
-            "{task}: {occluded} of {frames} frames occluded"
-        );
-        let hand = demonstrator_entity(&metadata, &params.video).unwrap();
-        let e = evaluate(&path, &demo, timings, &hand, &ChannelMap::default()).unwrap();
-        assert!(e.segments.labels_correct, "{task}: {:?}", e.segments);
-        let t = e.tracking.translation_mm;
-        assert!(t.count > 20, "{task}: {t:?}");
-        assert!(t.p95 <= 15.0, "{task}: translation {t:?}");
-        std::fs::remove_file(&path).ok();
-    }
+    let (task, seed) = ("stack_block", 0);
+    let path = record_perturbed(task, seed);
+    let params = GroundingParams::default();
+    let (demo, timings) = ground(&path, None, &params, &OfflineReasoner::default()).unwrap();
+    let metadata = demo_metadata(&path).unwrap();
+    let frames = metadata.frames.unwrap() as usize;
+    let occluded = occluded_frames(&path);
+    assert!(
+        occluded * 10 >= frames && occluded * 10 <= frames * 4,
+        "{task}: {occluded} of {frames} frames occluded"
+    );
+    let hand = demonstrator_entity(&metadata, &params.video).unwrap();
+    let e = evaluate(&path, &demo, timings, &hand, &ChannelMap::default()).unwrap();
+    assert!(e.segments.labels_correct, "{task}: {:?}", e.segments);
+    let t = e.tracking.translation_mm;
+    assert!(t.count > 20, "{task}: {t:?}");
+    assert!(t.p95 <= 15.0, "{task}: translation {t:?}");
+    std::fs::remove_file(&path).ok();
 }

@@ -296,6 +296,11 @@ pub fn ground(
             }
         }
     }
+    // No segment (no contact within ε): track every task object, so that the learner can tell
+    // which one the hand comes to rest on (a reach, `learner::reach`).
+    if labels.is_empty() {
+        involved = (0..candidates.len()).collect();
+    }
     let geometry = |frame: u64| {
         move |source| GroundingError::Geometry {
             path: path.to_owned(),

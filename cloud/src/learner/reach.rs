@@ -60,7 +60,7 @@ fn reach_segment(demo: &GroundedDemo, hand: &str, params: &ReachParams) -> Optio
         .windows(2)
         .map(|w| (w[1].pose.translation.vector - w[0].pose.translation.vector).norm())
         .sum();
-    if !(path >= params.min_path_m) {
+    if path.is_nan() || path < params.min_path_m {
         return None;
     }
     // t_b: the first frame of the final run of frames within the rest radius of the last one.
@@ -138,14 +138,28 @@ mod tests {
         let mut hand: Vec<TimedPose> = (0..10)
             .map(|k| {
                 let a = f64::from(k) / 9.0;
-                pose(f64::from(k) * 0.1, 0.2 * (1.0 - a), 0.0, 0.02 + 0.1 * (1.0 - a))
+                pose(
+                    f64::from(k) * 0.1,
+                    0.2 * (1.0 - a),
+                    0.0,
+                    0.02 + 0.1 * (1.0 - a),
+                )
             })
             .collect();
         for k in 10..15 {
-            hand.push(pose(f64::from(k) * 0.1, 0.0, 0.0, 0.02 + 0.0005 * f64::from(k % 2)));
+            hand.push(pose(
+                f64::from(k) * 0.1,
+                0.0,
+                0.0,
+                0.02 + 0.0005 * f64::from(k % 2),
+            ));
         }
-        let target = (0..15).map(|k| pose(f64::from(k) * 0.1, tx, ty, tz)).collect();
-        let far = (0..15).map(|k| pose(f64::from(k) * 0.1, 0.5, 0.5, 0.0)).collect();
+        let target = (0..15)
+            .map(|k| pose(f64::from(k) * 0.1, tx, ty, tz))
+            .collect();
+        let far = (0..15)
+            .map(|k| pose(f64::from(k) * 0.1, 0.5, 0.5, 0.0))
+            .collect();
         GroundedDemo {
             schema_version: 1,
             source: ContentHash::of_bytes(b"reach"),
@@ -155,7 +169,11 @@ mod tests {
             frames: 15,
             world_from_camera: None,
             segments: vec![],
-            tracks: vec![track("gripper", hand), track("target", target), track("other", far)],
+            tracks: vec![
+                track("gripper", hand),
+                track("target", target),
+                track("other", far),
+            ],
         }
     }
 

@@ -328,7 +328,7 @@ impl Run<'_> {
             last = execute_steps(
                 &mut *self.robot,
                 subtask,
-                &[step.clone()],
+                std::slice::from_ref(&step),
                 v,
                 w,
                 &mut self.log,
