@@ -258,12 +258,17 @@ fn truncated_corrupt_and_garbage_files_are_file_errors() {
             assert!(e.to_string().contains("file"), "cut at {at}: {e}");
         }
     }
-    // A flipped byte inside the first chunk's compressed data: zstd or the CRC refuses it.
+    // A flipped byte a third into the file: in a chunk's compressed data zstd or the CRC
+    // refuses it; in a schema record (small recordings are mostly schemas) the descriptor set
+    // does not decode, and the error names the channel and schema.
     let mut flipped = good.clone();
     flipped[good.len() / 3] ^= 0x40;
     std::fs::write(&cut, &flipped).unwrap();
     let e = frames(&cut).expect_err("a corrupt chunk").to_string();
-    assert!(e.contains("file is corrupt"), "{e}");
+    assert!(
+        e.contains("file is corrupt") || (e.contains("channel /") && e.contains("schema")),
+        "{e}"
+    );
     std::fs::write(&cut, b"\x89MCAP0\r\nthen nothing but garbage bytes").unwrap();
     assert!(
         frames(&cut)
