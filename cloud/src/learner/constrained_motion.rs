@@ -22,6 +22,9 @@ use fmimic_shared::model::Waypoint;
 const APPROACH_CONE_RAD: f64 = std::f64::consts::FRAC_PI_4;
 /// Moves shorter than this say nothing about their direction (m).
 const MIN_MOVE_M: f64 = 0.002;
+/// Waypoints this close to the deepest depth along the approach are in contact (m): the depth
+/// a wipe or a spread keeps varies by the demonstrator's few millimetres.
+pub const CONTACT_BAND_M: f64 = 0.003;
 
 /// The waypoints from the start of the final approach along +z of the master keypoint frame,
 /// times starting at 0. At least the last two waypoints are kept.
@@ -31,13 +34,21 @@ pub fn constrained_part(waypoints: &[Waypoint]) -> Vec<Waypoint> {
         let d: Vector3<f64> = position(b) - position(a);
         d.norm() < MIN_MOVE_M || d.z >= d.norm() * APPROACH_CONE_RAD.cos()
     };
-    // The contact: the deepest waypoint along the approach; the final approach is the run of
-    // moves along it that ends there. What follows the contact (the place, a wipe) is kept.
-    let Some(contact) = (0..waypoints.len()).max_by(|&a, &b| {
-        position(&waypoints[a])
-            .z
-            .total_cmp(&position(&waypoints[b]).z)
-    }) else {
+    // The contact: the first waypoint that comes within `CONTACT_BAND_M` of the deepest one
+    // along the approach; the final approach is the run of moves along it that ends there.
+    // What follows the contact (the place, a wipe) is kept. A wipe skims at one depth, so its
+    // deepest point is anywhere on it; the first one that reaches that depth is where it began.
+    let Some(deepest) = waypoints
+        .iter()
+        .map(|w| position(w).z)
+        .max_by(f64::total_cmp)
+    else {
+        return vec![];
+    };
+    let Some(contact) = waypoints
+        .iter()
+        .position(|w| position(w).z >= deepest - CONTACT_BAND_M)
+    else {
         return vec![];
     };
     let mut start = contact.min(waypoints.len().saturating_sub(2));
@@ -121,6 +132,22 @@ mod tests {
         assert_eq!(kept.len(), 4, "{kept:?}");
         assert!((kept[0].t_s).abs() < 1e-12);
         assert!((kept[0].master_keypoint_from_slave_keypoint.translation.z + 0.06).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_wipe_is_kept_from_where_it_first_reaches_its_depth() {
+        // Down 50 mm onto the surface, then a wipe at one depth whose deepest point (by the
+        // demonstrator's 1 mm) is near its end, then a lift: the whole wipe is kept.
+        let mut w = vec![at(0.0, 0.05, 0.0, -0.05), at(0.2, 0.0, 0.0, -0.05)];
+        w.push(at(0.4, 0.0, 0.0, -0.025));
+        for i in 0..20 {
+            let z = if i == 17 { 0.001 } else { 0.0 };
+            w.push(at(0.6 + 0.1 * f64::from(i), 0.003 * f64::from(i), 0.0, z));
+        }
+        w.push(at(2.8, 0.057, 0.0, -0.06));
+        let kept = constrained_part(&w);
+        assert_eq!(kept.len(), w.len() - 1, "{kept:?}");
+        assert!((kept[0].master_keypoint_from_slave_keypoint.translation.z + 0.05).abs() < 1e-12);
     }
 
     #[test]

@@ -4,10 +4,13 @@
 //! was rejected) is passed over. Φ_s is the family's description in words.
 //!
 //! A manipulation of one object onto another (not a held motion of the gripper) gets a free
-//! placement offset across the master keypoint frame ([`free_offset`]): the family is fitted to
-//! the demos moved onto their mean end point, and the program takes each demo's offset as a
-//! parameter (eq. for Φ_g: the parameters the object properties do not explain stay free,
-//! bounded by the demos' range).
+//! placement offset across the master keypoint frame ([`free_offset`]) when the demos need
+//! one: each family is fitted first to the demos as they are, then to the demos moved onto
+//! their mean end point, where the program takes each demo's offset as a parameter (eq. for
+//! Φ_g: the parameters the object properties do not explain stay free, bounded by the demos'
+//! range). A family that explains the demos without the offset is the simpler answer and is
+//! taken first: a spiral's end point is wherever its last turn stopped, so "shifting the demos
+//! onto one end point" would move each spiral off its centre.
 
 use fmimic_shared::model::{ProgramLanguage, SemanticConstraint, SkillProgram};
 use fmimic_shared::reasoner::{
@@ -15,7 +18,29 @@ use fmimic_shared::reasoner::{
 };
 
 use super::trajectory_families::free_offset;
-use super::trajectory_families::{DemoPath, fit_all};
+use super::trajectory_families::{DemoPath, FamilyFit, fit_all};
+
+/// Each demo's waypoints with its objects (the request's when it names none).
+fn demo_paths<'a>(
+    request: &'a ManipulationConstraintRequest,
+    all: &'a [Vec<fmimic_shared::model::Waypoint>],
+) -> Vec<DemoPath<'a>> {
+    all.iter()
+        .enumerate()
+        .map(|(i, w)| {
+            let (master, slave) = request
+                .demo_objects
+                .get(i)
+                .map(|(m, s)| (m, s))
+                .unwrap_or((&request.master, &request.slave));
+            DemoPath {
+                waypoints: w,
+                master,
+                slave,
+            }
+        })
+        .collect()
+}
 
 pub(super) fn manipulation_constraint(
     request: &ManipulationConstraintRequest,
@@ -39,38 +64,38 @@ pub(super) fn manipulation_constraint(
         .zip(&offsets)
         .map(|(w, o)| free_offset::shifted(w, *o))
         .collect();
-    let demos: Vec<DemoPath<'_>> = placed
-        .iter()
-        .enumerate()
-        .map(|(i, w)| {
-            let (master, slave) = request
-                .demo_objects
-                .get(i)
-                .map(|(m, s)| (m, s))
-                .unwrap_or((&request.master, &request.slave));
-            DemoPath {
-                waypoints: w,
-                master,
-                slave,
-            }
-        })
-        .collect();
     let rejected = |family: &str| {
         request
             .feedback
             .as_deref()
             .is_some_and(|f| f.contains(&format!("family {family}")))
     };
-    let fits = fit_all(&demos, &request.master_keypoint.object_from_keypoint);
+    let keypoint = &request.master_keypoint.object_from_keypoint;
+    // (fit, needs the free offset): each family as the demos are, then with the offset.
+    let as_they_are = if held {
+        vec![]
+    } else {
+        fit_all(&demo_paths(request, &request.demos), keypoint)
+    };
+    let mut fits: Vec<(FamilyFit, bool)> = Vec::new();
+    for f in fit_all(&demo_paths(request, &placed), keypoint) {
+        if let Some(raw) = as_they_are.iter().find(|r| r.family == f.family) {
+            fits.push((raw.clone(), false));
+        }
+        fits.push((f, !held));
+    }
     let summary = fits
         .iter()
-        .map(|f| format!("{} {:.1} mm", f.family, f.rms_m * 1e3))
+        .map(|(f, offset)| {
+            let with = if *offset { " with offset" } else { "" };
+            format!("{}{with} {:.1} mm", f.family, f.rms_m * 1e3)
+        })
         .collect::<Vec<_>>()
         .join(", ");
-    let chosen = fits
+    let (chosen, with_offset) = fits
         .into_iter()
-        .filter(|f| !rejected(f.family))
-        .find(|f| f.rms_m <= fit_tolerance_m)
+        .filter(|(f, _)| !rejected(f.family))
+        .find(|(f, _)| f.rms_m <= fit_tolerance_m)
         .ok_or_else(|| ReasonerError::NoAnswer {
             call: "manipulation constraint",
             reason: format!(
@@ -78,7 +103,7 @@ pub(super) fn manipulation_constraint(
                 fit_tolerance_m * 1e3
             ),
         })?;
-    let (source, placement) = if held {
+    let (source, placement) = if !with_offset {
         (chosen.source, String::new())
     } else {
         let spread = free_offset::spread_m(&offsets);

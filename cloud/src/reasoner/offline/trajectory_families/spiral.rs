@@ -4,6 +4,11 @@
 //! turn, with a constant orientation. The outer radius is a parameter model — the paper's
 //! example "radius = k · the pie's size" is what the model picks when demos on pies of
 //! different sizes show it.
+//!
+//! The spiral is the demo's contact plateau: the longest run of waypoints within
+//! `PLATEAU_BAND_M` of the deepest depth along the approach (the keypoint frame's z, eq. for
+//! z_s). What comes before it (the final approach down onto the surface) and after it (the
+//! lift) is kept as one move each, the demos' mean offset from the spiral's start and end.
 
 use nalgebra::{Matrix3, Point3, Vector3};
 
@@ -15,6 +20,13 @@ use super::{
 const MAX_ROTATION_SPREAD_RAD: f64 = 0.26;
 const MAX_OUT_OF_PLANE_M: f64 = 0.006;
 const MIN_TURNS: f64 = 1.0;
+/// Waypoints this close to the deepest depth along z are on the surface (m).
+const PLATEAU_BAND_M: f64 = 0.004;
+/// An approach or lift shorter than this is left out (m).
+const MIN_MOVE_M: f64 = 0.001;
+/// Grid of start angles (over one turn) and of sweeps (over the demos' range) for several demos.
+const START_STEPS: u32 = 24;
+const SWEEP_STEPS: u32 = 8;
 
 struct SpiralFit {
     centre: Point3<f64>,
@@ -25,6 +37,35 @@ struct SpiralFit {
     r0: f64,
     r1: f64,
     rms: f64,
+    /// First waypoint minus the spiral's start, last waypoint minus its end (keypoint frame).
+    approach: Vector3<f64>,
+    lift: Vector3<f64>,
+    /// Durations of the approach, the spiral and the lift (s).
+    times_s: [f64; 3],
+}
+
+impl SpiralFit {
+    fn point(&self, th: f64, r: f64) -> Point3<f64> {
+        self.centre + r * (th.cos() * self.e1 + th.sin() * self.e2)
+    }
+}
+
+/// The longest run of consecutive points within `PLATEAU_BAND_M` of the deepest z.
+fn contact_plateau(points: &[Point3<f64>]) -> Option<(usize, usize)> {
+    let deepest = points.iter().map(|p| p.z).max_by(f64::total_cmp)?;
+    let mut best: Option<(usize, usize)> = None;
+    let mut start: Option<usize> = None;
+    for (i, p) in points.iter().enumerate() {
+        if p.z >= deepest - PLATEAU_BAND_M {
+            let a = *start.get_or_insert(i);
+            if best.is_none_or(|(x, y)| i - a > y - x) {
+                best = Some((a, i));
+            }
+        } else {
+            start = None;
+        }
+    }
+    best
 }
 
 /// Angles about `c` unwrapped, and the linear radius law's fit.
@@ -86,11 +127,16 @@ fn fit_about(
         r0: a + b * t0,
         r1: a + b * t1,
         rms: (sq / n).sqrt(),
+        approach: Vector3::zeros(),
+        lift: Vector3::zeros(),
+        times_s: [0.0; 3],
     })
 }
 
 fn fit_demo(d: &DemoPath<'_>) -> Option<SpiralFit> {
-    let points = d.positions();
+    let all = d.positions();
+    let (a, b) = contact_plateau(&all)?;
+    let points = all[a..=b].to_vec();
     let n = points.len() as f64;
     if points.len() < 12 {
         return None;
@@ -103,7 +149,11 @@ fn fit_demo(d: &DemoPath<'_>) -> Option<SpiralFit> {
     }
     let eig = cov.symmetric_eigen();
     let k = eig.eigenvalues.imin();
-    let normal = eig.eigenvectors.column(k).into_owned().normalize();
+    let mut normal = eig.eigenvectors.column(k).into_owned().normalize();
+    // One side for every demo (toward +z, the approach), so the turning sense compares.
+    if normal.z < 0.0 {
+        normal = -normal;
+    }
     let off_plane = (points
         .iter()
         .map(|p| (p - centroid).dot(&normal).powi(2))
@@ -138,11 +188,23 @@ fn fit_demo(d: &DemoPath<'_>) -> Option<SpiralFit> {
             }
         }
     }
-    best
+    let mut f = best?;
+    let t = |i: usize| d.waypoints[i].t_s;
+    f.approach = all[0] - f.point(f.theta0, f.r0);
+    f.lift = all[all.len() - 1] - f.point(f.theta1, f.r1);
+    f.times_s = [t(a) - t(0), t(b) - t(a), t(all.len() - 1) - t(b)];
+    Some(f)
 }
 
 pub(super) fn fit(demos: &[DemoPath<'_>]) -> Option<FamilyFit> {
-    let r = constant_rotation(demos, MAX_ROTATION_SPREAD_RAD)?;
+    // The slave keeps its orientation along each demo's spiral; across demos it may be held
+    // turned about the approach (a brush grasped at another yaw), which the path does not
+    // depend on: the first demo's orientation is the program's (the uniform ℱ of the first).
+    let rotations: Vec<_> = demos
+        .iter()
+        .map(|d| constant_rotation(std::slice::from_ref(d), MAX_ROTATION_SPREAD_RAD))
+        .collect::<Option<_>>()?;
+    let r = rotations[0];
     let fits: Vec<SpiralFit> = demos.iter().map(fit_demo).collect::<Option<_>>()?;
     let objects: Vec<_> = demos.iter().map(|d| (d.master, d.slave)).collect();
     let first = &fits[0];
@@ -155,29 +217,79 @@ pub(super) fn fit(demos: &[DemoPath<'_>]) -> Option<FamilyFit> {
     let cz = m(&|f| f.centre.z);
     let r0 = m(&|f| f.r0);
     let r1 = m(&|f| f.r1);
-    let theta0 = fits.iter().map(|f| f.theta0).sum::<f64>() / fits.len() as f64;
-    let sweep = fits.iter().map(|f| f.theta1 - f.theta0).sum::<f64>() / fits.len() as f64;
-    let mut sq = 0.0;
-    let mut longest = 0.0f64;
-    for d in demos {
+    let k = fits.len() as f64;
+    let mean_theta0 = fits.iter().map(|f| f.theta0).sum::<f64>() / k;
+    let sweeps: Vec<f64> = fits.iter().map(|f| f.theta1 - f.theta0).collect();
+    let mean = |g: &dyn Fn(&SpiralFit) -> Vector3<f64>| {
+        fits.iter().fold(Vector3::zeros(), |s, f| s + g(f)) / k
+    };
+    let (approach, lift) = (mean(&|f| f.approach), mean(&|f| f.lift));
+    let time = |i: usize| fits.iter().map(|f| f.times_s[i]).sum::<f64>() / k;
+    let (approach_s, duration, lift_s) = (time(0), time(1), time(2));
+    let (has_approach, has_lift) = (approach.norm() > MIN_MOVE_M, lift.norm() > MIN_MOVE_M);
+    // The path of the spiral from `theta0` over `sweep` on demo `d`'s objects.
+    let path_on = |d: &DemoPath<'_>, theta0: f64, sweep: f64, samples: usize| {
         let c = Point3::new(
             cx.value(d.master, d.slave),
             cy.value(d.master, d.slave),
             cz.value(d.master, d.slave),
         );
         let (a, b) = (r0.value(d.master, d.slave), r1.value(d.master, d.slave));
-        let pts: Vec<Point3<f64>> = (0..200)
+        let last = (samples - 1) as f64;
+        let mut pts: Vec<Point3<f64>> = (0..samples)
             .map(|i| {
-                let s = i as f64 / 199.0;
+                let s = i as f64 / last;
                 let th = theta0 + sweep * s;
                 c + (a + (b - a) * s) * (th.cos() * first.e1 + th.sin() * first.e2)
             })
             .collect();
-        longest = longest.max(pts.windows(2).map(|w| (w[1] - w[0]).norm()).sum());
-        sq += path_distance(&pts, &d.positions()).powi(2);
-    }
-    let rms_m = (sq / demos.len() as f64).sqrt();
-    let duration = demos.iter().map(DemoPath::duration_s).sum::<f64>() / demos.len() as f64;
+        let length: f64 = pts.windows(2).map(|w| (w[1] - w[0]).norm()).sum();
+        if has_approach {
+            pts.insert(0, pts[0] + approach);
+        }
+        if has_lift {
+            pts.push(pts[pts.len() - 1] + lift);
+        }
+        (pts, length)
+    };
+    let rms_of = |theta0: f64, sweep: f64, samples: usize| {
+        let sq: f64 = demos
+            .iter()
+            .map(|d| path_distance(&path_on(d, theta0, sweep, samples).0, &d.positions()).powi(2))
+            .sum();
+        (sq / k).sqrt()
+    };
+    // The start angle and the number of turns are no property of the objects: the demos start
+    // anywhere and turn 3½ or 5 times. With one demo they are its own; with several, the pair
+    // (on a grid over a turn of starts and the demos' range of sweeps) whose spiral keeps
+    // closest to all of them.
+    let (theta0, sweep) = if fits.len() == 1 {
+        (mean_theta0, sweeps[0])
+    } else {
+        let (lo, hi) = sweeps
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &s| {
+                (l.min(s), h.max(s))
+            });
+        let mut best = (mean_theta0, sweeps.iter().sum::<f64>() / k, f64::INFINITY);
+        for i in 0..START_STEPS {
+            let theta0 =
+                mean_theta0 + std::f64::consts::TAU * f64::from(i) / f64::from(START_STEPS);
+            for j in 0..=SWEEP_STEPS {
+                let sweep = lo + (hi - lo) * f64::from(j) / f64::from(SWEEP_STEPS);
+                let e = rms_of(theta0, sweep, 100);
+                if e < best.2 {
+                    best = (theta0, sweep, e);
+                }
+            }
+        }
+        (best.0, best.1)
+    };
+    let longest = demos
+        .iter()
+        .map(|d| path_on(d, theta0, sweep, 200).1)
+        .fold(0.0f64, f64::max);
+    let rms_m = rms_of(theta0, sweep, 200);
     let v = |x: &Vector3<f64>| format!("[{}, {}, {}]", num(x.x), num(x.y), num(x.z));
     let source = format!(
         "// family: spiral — an Archimedean spiral of the slave keypoint in a plane of the master keypoint frame\n\
@@ -192,8 +304,13 @@ pub(super) fn fit(demos: &[DemoPath<'_>]) -> Option<FamilyFit> {
          let r = {rot};\n\
          let n = {n};\n\
          let duration = {duration};\n\
+         // the final approach onto the surface and the lift off it: the demos' mean moves\n\
+         let approach = {approach};\n\
+         let approach_s = {approach_s};\n\
+         let lift = {lift};\n\
+         let lift_s = {lift_s};\n\
          // f_s\n\
-         let out = [];\n\
+         let spiral = [];\n\
          for i in 0..n {{\n\
          \x20   let s = i.to_float() / (n - 1).to_float();\n\
          \x20   let th = theta0 + sweep * s;\n\
@@ -201,7 +318,20 @@ pub(super) fn fit(demos: &[DemoPath<'_>]) -> Option<FamilyFit> {
          \x20   let x = c[0] + rad * (cos(th) * e1[0] + sin(th) * e2[0]);\n\
          \x20   let y = c[1] + rad * (cos(th) * e1[1] + sin(th) * e2[1]);\n\
          \x20   let z = c[2] + rad * (cos(th) * e1[2] + sin(th) * e2[2]);\n\
-         \x20   out.push(waypoint(duration * s, pose(x, y, z) * r));\n\
+         \x20   spiral.push([s, x, y, z]);\n\
+         }}\n\
+         let out = [];\n\
+         let first = spiral[0];\n\
+         let last = spiral[n - 1];\n\
+         if approach.len() == 3 {{\n\
+         \x20   out.push(waypoint(0.0, pose(first[1] + approach[0], first[2] + approach[1], first[3] + approach[2]) * r));\n\
+         }}\n\
+         let t0 = if approach.len() == 3 {{ approach_s }} else {{ 0.0 }};\n\
+         for p in spiral {{\n\
+         \x20   out.push(waypoint(t0 + duration * p[0], pose(p[1], p[2], p[3]) * r));\n\
+         }}\n\
+         if lift.len() == 3 {{\n\
+         \x20   out.push(waypoint(t0 + duration + lift_s, pose(last[1] + lift[0], last[2] + lift[1], last[3] + lift[2]) * r));\n\
          }}\n\
          out\n",
         cx = cx.expr(),
@@ -216,6 +346,14 @@ pub(super) fn fit(demos: &[DemoPath<'_>]) -> Option<FamilyFit> {
         rot = rotation_expr(&r),
         n = sample_count(longest),
         duration = num(duration),
+        approach = if has_approach {
+            v(&approach)
+        } else {
+            "[]".into()
+        },
+        approach_s = num(approach_s),
+        lift = if has_lift { v(&lift) } else { "[]".into() },
+        lift_s = num(lift_s),
     );
     Some(FamilyFit {
         family: "spiral",
@@ -259,5 +397,104 @@ mod tests {
         let fit = fit(std::slice::from_ref(&demo)).unwrap();
         assert!(fit.rms_m < 0.001, "{}", fit.rms_m);
         assert!(fit.semantic.contains("1.5 turns"), "{}", fit.semantic);
+    }
+
+    /// A brush demo as the keypoint frame sees it: down 5 cm onto the surface (z = 0; the
+    /// keypoint's z points into the master), `turns` of a spiral out to 58 mm from `phase`, up
+    /// 6 cm.
+    fn brush_demo(turns: f64, phase: f64) -> Vec<Isometry3<f64>> {
+        let mut poses = vec![
+            Isometry3::translation(0.0, 0.0, -0.05),
+            Isometry3::translation(0.0, 0.0, -0.025),
+        ];
+        let n = 150;
+        for i in 0..n {
+            let s = f64::from(i) / f64::from(n - 1);
+            let th = phase + 2.0 * std::f64::consts::PI * turns * s;
+            let r = 0.058 * s;
+            // The demonstrator's hand wavers by up to 1 mm in depth.
+            let z = 0.001 * (7.0 * s).sin();
+            poses.push(Isometry3::translation(r * th.cos(), r * th.sin(), z));
+        }
+        let end = poses[poses.len() - 1].translation.vector;
+        poses.push(Isometry3::translation(end.x, end.y, -0.06));
+        poses
+    }
+
+    fn run(
+        source: &str,
+        master: &fmimic_shared::model::ObjectProperties,
+        slave: &fmimic_shared::model::ObjectProperties,
+    ) -> Vec<Point3<f64>> {
+        use fmimic_shared::model::{ProgramLanguage, SkillProgram};
+        use fmimic_shared::program::{ProgramInputs, ProgramLimits, run_program};
+        let program = SkillProgram {
+            language: ProgramLanguage::Rhai,
+            source: source.to_owned(),
+            family: "spiral".into(),
+        };
+        let inputs = ProgramInputs {
+            master: master.clone(),
+            slave: slave.clone(),
+            master_keypoint: Isometry3::identity(),
+            slave_keypoint: Isometry3::identity(),
+            params: Default::default(),
+        };
+        run_program(&program, &inputs, &ProgramLimits::default())
+            .unwrap()
+            .iter()
+            .map(|w| Point3::from(w.master_keypoint_from_slave_keypoint.translation.vector))
+            .collect()
+    }
+
+    #[test]
+    fn the_spiral_keeps_its_approach_and_lift_and_covers_the_demos() {
+        let master = props("pan", [0.26, 0.19, 0.035]);
+        let slave = props("brush", [0.032, 0.024, 0.092]);
+        let one = brush_demo(4.0, 0.5);
+        let w = waypoints(&one, 0.05);
+        let demo = DemoPath {
+            waypoints: &w,
+            master: &master,
+            slave: &slave,
+        };
+        let one_fit = fit(std::slice::from_ref(&demo)).expect("a spiral");
+        assert!(one_fit.rms_m < 0.001, "{}", one_fit.rms_m);
+        let got = run(&one_fit.source, &master, &slave);
+        let want = demo.positions();
+        assert!(path_distance(&got, &want) < 0.001);
+        // It starts above the centre and ends above the rim, as the demo does.
+        assert!((got[0] - want[0]).norm() < 0.002, "{:?}", got[0]);
+        assert!((got[got.len() - 1] - want[want.len() - 1]).norm() < 0.002);
+
+        // Five demos with 3.5–5 turns from random phases: one spiral within the learner's 5 mm.
+        let demos_poses: Vec<Vec<Isometry3<f64>>> =
+            [(3.5, 0.3), (4.2, 2.0), (5.0, -1.2), (3.8, 3.0), (4.6, -2.5)]
+                .iter()
+                .map(|&(t, p)| brush_demo(t, p))
+                .collect();
+        let ws: Vec<Vec<fmimic_shared::model::Waypoint>> =
+            demos_poses.iter().map(|p| waypoints(p, 0.05)).collect();
+        let demos: Vec<DemoPath<'_>> = ws
+            .iter()
+            .map(|w| DemoPath {
+                waypoints: w,
+                master: &master,
+                slave: &slave,
+            })
+            .collect();
+        let five_fit = fit(&demos).expect("a spiral of five demos");
+        let got = run(&five_fit.source, &master, &slave);
+        for d in &demos {
+            let e = path_distance(&got, &d.positions());
+            assert!(e < 0.005, "{e}");
+        }
+        // It reaches the demos' outer radius.
+        let reach = got
+            .iter()
+            .filter(|p| p.z > -0.004)
+            .map(|p| p.x.hypot(p.y))
+            .fold(0.0f64, f64::max);
+        assert!((reach - 0.058).abs() < 0.003, "{reach}");
     }
 }
