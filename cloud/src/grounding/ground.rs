@@ -24,7 +24,9 @@ use super::object_pose_tracking::{ObjectTracker, PoseEstimate, TrackerParams};
 use super::pose_smoothing::{PoseMeasurement, SmoothingError, SmoothingParams, smooth_track};
 use super::subtask_recognition::recognize_subtasks;
 use super::task_recognition::recognize_task;
-use super::video_parsing::{VideoParser, VideoParsingError, VideoParsingParams};
+use super::video_parsing::{
+    VideoParser, VideoParsingError, VideoParsingParams, without_joint_contacts,
+};
 use crate::ingest::{
     ChannelMap, DemoMetadata, FrameReader, IngestError, ObjectDescription, read_demo_metadata,
 };
@@ -266,7 +268,7 @@ pub fn ground(
     }
     let frame_reading = pass.elapsed().as_secs_f64() - video_parsing - object_points;
     let t = Instant::now();
-    let intervals = parser.finish()?;
+    let intervals = without_joint_contacts(parser.finish()?, &metadata.objects);
     video_parsing += t.elapsed().as_secs_f64();
 
     // Subtask recognition: phase, master, slave, text per segment.

@@ -284,6 +284,26 @@ impl ObjectTracker {
         e.fitness - e.inlier_rmse_m / self.voxel_m - hidden - back_facing
     }
 
+    /// The score of a detection start, refined against the whole surface: [`Self::score`]
+    /// without the back-face test. The coarse stage (correspondences within 1.5 voxels) cannot
+    /// tell the two faces of a wall thinner than a voxel apart, so a start may put the view on
+    /// the inner faces of the right pose (a microwave's 1 cm walls at a 1.5 cm voxel) and lose
+    /// to a wrong pose that happens to land on outer faces; the back-face test is applied once
+    /// a start is refined against the faces the camera can see.
+    fn screening_score(&self, view: Option<&ViewConsistency>, e: &PoseEstimate) -> f64 {
+        let hidden = view.map_or(0.0, |v| {
+            v.violation(&self.model_down.points, &e.camera_from_object)
+        });
+        e.fitness - e.inlier_rmse_m / self.voxel_m - hidden
+    }
+
+    /// Whether two poses are the same start: within [`SAME_START_RAD`] modulo the model's
+    /// symmetry and a voxel apart.
+    fn same_start(&self, a: &Isometry3<f64>, b: &Isometry3<f64>) -> bool {
+        let e = self.symmetry.pose_error(a, b);
+        e.rotation_rad < SAME_START_RAD && e.translation_m < self.voxel_m
+    }
+
     /// What the tracker did so far.
     pub fn stats(&self) -> TrackerStats {
         self.stats
@@ -475,7 +495,7 @@ impl ObjectTracker {
         let mut starts: Vec<(PoseEstimate, f64)> = Vec::new();
         let consider = |starts: &mut Vec<(PoseEstimate, f64)>, candidate: Option<PoseEstimate>| {
             if let Some(c) = candidate {
-                starts.push((c, self.score(view.as_ref(), &c)));
+                starts.push((c, self.screening_score(view.as_ref(), &c)));
             }
         };
         // The fitness of the best-scoring start.
@@ -574,9 +594,23 @@ impl ObjectTracker {
             }
         }
         starts.sort_by(|a, b| b.1.total_cmp(&a.1));
-        // The best few starts are refined on every point against the faces the camera can see.
-        let mut best: Option<(PoseEstimate, f64)> = starts.first().copied();
-        for (start, _) in starts.iter().take(self.params.refined_starts.max(1)) {
+        // The best few distinct starts (several RANSAC seeds often converge on one pose) are
+        // refined on every point against the faces the camera can see, and scored in full.
+        let mut chosen: Vec<PoseEstimate> = Vec::new();
+        for (start, _) in &starts {
+            if chosen.len() >= self.params.refined_starts.max(1) {
+                break;
+            }
+            if !chosen
+                .iter()
+                .any(|c| self.same_start(&c.camera_from_object, &start.camera_from_object))
+            {
+                chosen.push(*start);
+            }
+        }
+        let mut best: Option<(PoseEstimate, f64)> =
+            chosen.first().map(|s| (*s, self.score(view.as_ref(), s)));
+        for start in &chosen {
             let refined = lost_as_none(self.refine_visible(
                 points_in_camera,
                 &start.camera_from_object,
@@ -1025,5 +1059,140 @@ mod tests {
         assert!(tracker.up_in_camera.is_none());
         tracker.set_up_in_camera(&Vector3::new(0.0, -2.0, 0.0));
         assert!((tracker.up_in_camera.unwrap().y + 1.0).abs() < 1e-12);
+    }
+
+    /// A microwave-like body (the sim's `_hinged` build: 34 × 24 × 19 cm, 1 cm walls, open
+    /// front with a control panel over its right 28 %), origin at the middle of its base front
+    /// edge, front facing +x. Its door is a separate object.
+    fn thin_walled_cabinet() -> (ObjectModel, Vec<(Vector3<f64>, Vector3<f64>)>) {
+        let (w, d, h, t) = (0.34, 0.24, 0.19, 0.01);
+        let pw = w * 0.28;
+        let boxes = vec![
+            (
+                Vector3::new(-d / 2.0, 0.0, t / 2.0),
+                Vector3::new(d / 2.0, w / 2.0, t / 2.0),
+            ),
+            (
+                Vector3::new(-d / 2.0, 0.0, h - t / 2.0),
+                Vector3::new(d / 2.0, w / 2.0, t / 2.0),
+            ),
+            (
+                Vector3::new(-d / 2.0, w / 2.0 - t / 2.0, h / 2.0),
+                Vector3::new(d / 2.0, t / 2.0, h / 2.0),
+            ),
+            (
+                Vector3::new(-d / 2.0, -(w / 2.0 - t / 2.0), h / 2.0),
+                Vector3::new(d / 2.0, t / 2.0, h / 2.0),
+            ),
+            (
+                Vector3::new(-d + t / 2.0, 0.0, h / 2.0),
+                Vector3::new(t / 2.0, w / 2.0, h / 2.0),
+            ),
+            (
+                Vector3::new(0.006, -(w / 2.0 - pw / 2.0), h / 2.0),
+                Vector3::new(0.006, pw / 2.0, h / 2.0),
+            ),
+        ];
+        let model = ObjectModel::from_description(&ObjectDescription {
+            name: "cabinet".into(),
+            mask_id: 1,
+            joint: "fixed".into(),
+            parent: String::new(),
+            pieces: boxes
+                .iter()
+                .map(|(c, half)| ObjectPiece {
+                    shape: PieceShape::Box {
+                        half_extents: *half,
+                    },
+                    object_from_piece: Isometry3::translation(c.x, c.y, c.z),
+                    collides: true,
+                })
+                .collect(),
+        })
+        .unwrap();
+        // The closed door over the rest of the front (an occluder of the open face).
+        let door_w = w - pw;
+        let door = vec![(
+            Vector3::new(0.007, w / 2.0 - door_w / 2.0, h / 2.0),
+            Vector3::new(0.006, door_w / 2.0 - 0.002, h / 2.0 - 0.002),
+        )];
+        (model, door)
+    }
+
+    /// What a depth camera at the origin sees of `model` at `camera_from_object`, with boxes
+    /// (object frame) in front of it hiding it: per viewing-ray bin (about 2 mm at 0.7 m), the
+    /// nearest surface point, kept when it is the model's.
+    fn rendered_view(
+        model: &ObjectModel,
+        occluders: &[(Vector3<f64>, Vector3<f64>)],
+        camera_from_object: &Isometry3<f64>,
+    ) -> Vec<Point3<f64>> {
+        use std::collections::HashMap;
+        const BIN: f64 = 0.003;
+        let key = |p: &Point3<f64>| {
+            (
+                (p.x / p.z / BIN).floor() as i64,
+                (p.y / p.z / BIN).floor() as i64,
+            )
+        };
+        let mut nearest: HashMap<(i64, i64), (f64, Option<Point3<f64>>)> = HashMap::new();
+        let mut put = |p: Point3<f64>, own: bool| {
+            let e = nearest.entry(key(&p)).or_insert((f64::INFINITY, None));
+            if p.z < e.0 {
+                *e = (p.z, own.then_some(p));
+            }
+        };
+        for p in &model.points_in_object.points {
+            put(camera_from_object * p, true);
+        }
+        // The occluders' faces, sampled every 2 mm.
+        for (c, half) in occluders {
+            let n = |h: f64| ((2.0 * h / 0.002).ceil() as usize).max(1);
+            let (nx, ny, nz) = (n(half.x), n(half.y), n(half.z));
+            for i in 0..=nx {
+                for j in 0..=ny {
+                    for k in 0..=nz {
+                        if i != 0 && i != nx && j != 0 && j != ny && k != 0 && k != nz {
+                            continue;
+                        }
+                        let q = c + Vector3::new(
+                            -half.x + 2.0 * half.x * i as f64 / nx as f64,
+                            -half.y + 2.0 * half.y * j as f64 / ny as f64,
+                            -half.z + 2.0 * half.z * k as f64 / nz as f64,
+                        );
+                        put(camera_from_object * Point3::from(q), false);
+                    }
+                }
+            }
+        }
+        nearest.into_values().filter_map(|(_, p)| p).collect()
+    }
+
+    #[test]
+    fn a_thin_walled_cabinet_is_detected_the_right_way_round() {
+        // The cabinet with its door closed, facing the camera of `camera_from_world` at a few
+        // yaws: turned about its vertical (open face to the back) or over about its width
+        // axis, it fits the view within a few millimetres too; the first detection must find
+        // the true pose (seen from the front, the walls are thinner than the voxel).
+        let (model, door) = thin_walled_cabinet();
+        let camera_from_world = camera_from_world();
+        let up = camera_from_world.rotation * Vector3::z();
+        for yaw in [-0.4_f64, 0.0, 0.35] {
+            let truth = camera_from_world
+                * Isometry3::new(
+                    Vector3::new(0.03, 0.12, 0.0),
+                    Vector3::z() * (-std::f64::consts::FRAC_PI_2 + yaw),
+                );
+            let points = rendered_view(&model, &door, &truth);
+            let mut tracker = ObjectTracker::new(model.clone(), TrackerParams::default()).unwrap();
+            assert!(tracker.symmetry().is_asymmetric());
+            tracker.set_up_in_camera(&up);
+            let detected = tracker.track(&points).unwrap().unwrap();
+            let e = pose_error(&model, &detected.camera_from_object, &truth).unwrap();
+            assert!(
+                e.translation_m < 0.005 && e.rotation_rad.to_degrees() < 2.0,
+                "yaw {yaw}: {e:?}"
+            );
+        }
     }
 }

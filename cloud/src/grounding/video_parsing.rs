@@ -458,6 +458,28 @@ impl VideoParser {
     }
 }
 
+/// The intervals less those between an object and the body it is jointed to (a door and its
+/// cabinet, a drawer and its chest; `parent` in the recording's object descriptions). The two
+/// touch at the joint throughout, so their contact is structure, not an interaction, as for
+/// contacts present from the first frame; but an arm passing in front of the pair hides one of
+/// them for a frame (`d = +∞`) and the contact would seem to begin again mid-demo, and the
+/// reasoner would then read the pull of a held door as a placement of the door on its cabinet.
+pub fn without_joint_contacts(
+    intervals: Vec<ContactInterval>,
+    objects: &[crate::ingest::ObjectDescription],
+) -> Vec<ContactInterval> {
+    let jointed = |a: &str, b: &str| {
+        objects.iter().any(|o| {
+            !o.parent.is_empty()
+                && ((o.name == a && o.parent == b) || (o.name == b && o.parent == a))
+        })
+    };
+    intervals
+        .into_iter()
+        .filter(|c| !jointed(&c.a, &c.b))
+        .collect()
+}
+
 /// Parses a recorded demo (never reads the ground truth).
 pub fn parse_video(
     path: &Path,
@@ -742,5 +764,42 @@ mod tests {
                 previous: 5
             })
         ));
+    }
+
+    #[test]
+    fn contacts_between_jointed_bodies_are_dropped() {
+        let object = |name: &str, parent: &str, joint: &str| crate::ingest::ObjectDescription {
+            name: name.into(),
+            mask_id: 1,
+            joint: joint.into(),
+            parent: parent.into(),
+            pieces: Vec::new(),
+        };
+        let objects = [
+            object("microwave", "", "fixed"),
+            object("microwave_door", "microwave", "hinge"),
+            object("cup", "", "free"),
+        ];
+        let interval = |a: &str, b: &str, begin_frame| ContactInterval {
+            a: a.into(),
+            b: b.into(),
+            begin_frame,
+            end_frame: begin_frame + 10,
+            hand_path_m: 0.2,
+        };
+        let kept = without_joint_contacts(
+            vec![
+                interval("gripper", "microwave_door", 19),
+                // The door seen apart from its body for a frame, then touching it again.
+                interval("microwave", "microwave_door", 30),
+                interval("cup", "microwave", 40),
+            ],
+            &objects,
+        );
+        let pairs: Vec<(&str, &str)> = kept.iter().map(|c| (&*c.a, &*c.b)).collect();
+        assert_eq!(
+            pairs,
+            vec![("gripper", "microwave_door"), ("cup", "microwave")]
+        );
     }
 }
