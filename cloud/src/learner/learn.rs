@@ -29,7 +29,7 @@ use super::manipulation_constraints::{
     ManipulationDemo, ProgramCheckParams, learn_manipulation_constraints,
 };
 use super::object_properties::{gripper_properties, properties};
-use super::object_symmetry::{model_flip, model_symmetry};
+use super::object_symmetry::{common_symmetry, model_flip, model_symmetry};
 use super::reach::{ReachParams, with_reach_segment};
 use crate::grounding::ObjectModel;
 use crate::reasoner::offline::{mentions, release_gap_frames};
@@ -179,8 +179,28 @@ pub fn learn(
     params: &LearnerParams,
 ) -> Result<LearnedTask, LearnError> {
     let started = Instant::now();
-    let symmetric: Vec<Vec<(String, Symmetry)>> =
+    // One symmetry per object for all the demos: the turns every demo's model of it keeps
+    // (an object some demo's model does not keep under any turn has none).
+    let per_demo: Vec<Vec<(String, Symmetry)>> =
         demos.iter().map(|d| symmetries(d.models)).collect();
+    let common: Vec<(String, Symmetry)> = per_demo
+        .first()
+        .map(|first| {
+            first
+                .iter()
+                .filter_map(|(name, s)| {
+                    per_demo[1..]
+                        .iter()
+                        .try_fold(s.clone(), |shared, other| {
+                            let theirs = other.iter().find(|(n, _)| n == name)?;
+                            common_symmetry(&shared, &theirs.1)
+                        })
+                        .map(|s| (name.clone(), s))
+                })
+                .collect()
+        })
+        .unwrap_or_default();
+    let symmetric: Vec<Vec<(String, Symmetry)>> = vec![common; demos.len()];
     let flips: Vec<Vec<(String, Isometry3<f64>)>> = demos.iter().map(|d| flips(d.models)).collect();
     // Demos without contact that end with the hand at rest on an object: one reach segment.
     let reached: Vec<Option<GroundedDemo>> = demos

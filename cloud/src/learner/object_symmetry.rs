@@ -24,15 +24,43 @@ const TEST_ANGLES_RAD: [f64; 3] = [0.35, 0.87, 1.92];
 /// distances), beyond twice the sampling's own nearest-neighbour spacing (m).
 const SYMMETRY_TOLERANCE_M: f64 = 0.0005;
 const SYMMETRY_QUANTILE: f64 = 0.95;
+/// With surface normals, a rotated model must lie within this fraction of its radius of the
+/// model's surface, and at least within `SURFACE_TOLERANCE_MIN_M`.
+const SURFACE_TOLERANCE_FRACTION: f64 = 0.025;
+const SURFACE_TOLERANCE_MIN_M: f64 = 0.001;
+
+/// The surface a rotated model is compared with: its samples (in a k-d tree) and, when the
+/// model has them, their outward normals.
+struct Surface<'a> {
+    tree: KdTree3,
+    points: &'a [Point3<f64>],
+    normals: Option<&'a [Vector3<f64>]>,
+}
+
+impl Surface<'_> {
+    /// The distance of `q` from the surface: to the tangent plane of the nearest sample, capped
+    /// by the distance to that sample (as ADD-S does), so the spacing of the samples does not
+    /// count; without normals, the distance to the nearest sample.
+    fn distance_sq(&self, q: &Point3<f64>) -> f64 {
+        let nn = self.tree.nearest(q);
+        match (self.normals, self.points.get(nn.index)) {
+            (Some(normals), Some(p)) => {
+                let plane = normals[nn.index].dot(&(q - p));
+                (plane * plane).min(nn.distance_sq)
+            }
+            _ => nn.distance_sq,
+        }
+    }
+}
 
 /// Whether `points` turned by `rotation` about `centre` lie on the model: the
-/// `SYMMETRY_QUANTILE` of their distances to the nearest model point is within `bound`. A part
+/// `SYMMETRY_QUANTILE` of their distances to the model's surface is within `bound`. A part
 /// that does not map onto the model (a drawer's handle) shows in the high quantiles though the
 /// bulk of the model maps onto itself. The test stops as soon as more than the quantile's share
 /// of points is farther than `bound` (most turns of an asymmetric model fail within a few
 /// dozen points), which decides exactly as sorting all distances would.
 fn maps_onto_model(
-    tree: &KdTree3,
+    surface: &Surface<'_>,
     points: &[Point3<f64>],
     centre: &Point3<f64>,
     rotation: &UnitQuaternion<f64>,
@@ -52,7 +80,7 @@ fn maps_onto_model(
     let bound_sq = bound * bound;
     let mut far = 0;
     for p in points {
-        if tree.nearest(&(about * p)).distance_sq > bound_sq {
+        if surface.distance_sq(&(about * p)) > bound_sq {
             far += 1;
             if far > allowed_far {
                 return false;
@@ -74,24 +102,54 @@ fn quantile(d: &mut [f64]) -> f64 {
 /// for [`Symmetry::AboutZ`]) — the point `canonical_pose` keeps.
 pub fn model_symmetry(model: &PointCloud) -> Option<Symmetry> {
     let points = &model.points;
-    let tree = KdTree3::new(points).ok()?;
+    let normals = model.normals.as_deref().filter(|n| n.len() == points.len());
+    let surface = Surface {
+        tree: KdTree3::new(points).ok()?,
+        points,
+        normals,
+    };
     let centre = Point3::origin();
-    // The sampling's own spacing: the same quantile of the distance to the nearest other point.
-    let mut own: Vec<f64> = points
-        .iter()
-        .map(|p| tree.knn(p, 2).get(1).map_or(0.0, |n| n.distance_sq.sqrt()))
-        .collect();
-    let bound = 2.0 * quantile(&mut own) + SYMMETRY_TOLERANCE_M;
+    // Point distances: beyond twice the sampling's own spacing (the same quantile of the
+    // distance to the nearest other point).
+    let spacing_bound = || {
+        let mut own: Vec<f64> = points
+            .iter()
+            .map(|p| {
+                surface
+                    .tree
+                    .knn(p, 2)
+                    .get(1)
+                    .map_or(0.0, |n| n.distance_sq.sqrt())
+            })
+            .collect();
+        2.0 * quantile(&mut own) + SYMMETRY_TOLERANCE_M
+    };
+    let spacing_bound = normals.is_none().then(spacing_bound);
+    // Surface distances: `max(1 mm, 2.5 %)` of the largest distance of a sample from the
+    // rotation's axis, as the tracker's symmetry test (`grounding::object_symmetry`) takes it:
+    // loose enough for the sim's 16-sided prisms that stand in for cylinders, tight enough for
+    // a hexagonal peg (its faces up to 2 mm off the turned corners at a 16 mm radius).
+    let bound = |rotation: &UnitQuaternion<f64>| match (spacing_bound, rotation.axis()) {
+        (Some(b), _) => b,
+        (None, Some(axis)) => {
+            let radius = points
+                .iter()
+                .map(|p| (p.coords - axis.into_inner() * axis.dot(&p.coords)).norm())
+                .fold(0.0, f64::max);
+            (SURFACE_TOLERANCE_FRACTION * radius).max(SURFACE_TOLERANCE_MIN_M)
+        }
+        (None, None) => SURFACE_TOLERANCE_MIN_M,
+    };
     let symmetric_about = |axis: Vector3<f64>| {
         TEST_ANGLES_RAD.iter().all(|a| {
             let r = UnitQuaternion::from_scaled_axis(axis * *a);
-            maps_onto_model(&tree, points, &centre, &r, bound)
+            maps_onto_model(&surface, points, &centre, &r, bound(&r))
         })
     };
     if !symmetric_about(Vector3::z()) {
         // A finite symmetry: which of the 23 turns mapping the axes onto the axes keep the model.
         let rotations_xyzw: Vec<[f64; 4]> = axis_turns()
-            .filter(|r| maps_onto_model(&tree, points, &centre, r, bound))
+            .filter(|r| maps_onto_model(&surface, points, &centre, r, bound(r)))
             .map(|r| {
                 let c = r.quaternion().coords;
                 [c.x, c.y, c.z, c.w]
@@ -106,15 +164,55 @@ pub fn model_symmetry(model: &PointCloud) -> Option<Symmetry> {
     }
 }
 
+/// The symmetry two models of one object share: the turns both keep. A skill learned from
+/// demos with differently shaped objects of one name (the peg task's pegs) may only take an
+/// object's pose modulo the turns every demo's model keeps: a hexagonal peg's half turn is no
+/// symmetry of an arch, and taking it as one puts the arch into its hole turned half.
+pub fn common_symmetry(a: &Symmetry, b: &Symmetry) -> Option<Symmetry> {
+    let quaternion = |q: &[f64; 4]| {
+        UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(q[3], q[0], q[1], q[2]))
+    };
+    let about_z = |q: &[f64; 4]| {
+        let r = quaternion(q);
+        (r * Vector3::z() - Vector3::z()).norm() < 1e-6
+    };
+    let finite = |rotations_xyzw: Vec<[f64; 4]>| {
+        (!rotations_xyzw.is_empty()).then_some(Symmetry::Finite { rotations_xyzw })
+    };
+    match (a, b) {
+        (Symmetry::Spherical, other) | (other, Symmetry::Spherical) => Some(other.clone()),
+        (Symmetry::AboutZ, Symmetry::AboutZ) => Some(Symmetry::AboutZ),
+        (Symmetry::AboutZ, Symmetry::Finite { rotations_xyzw })
+        | (Symmetry::Finite { rotations_xyzw }, Symmetry::AboutZ) => {
+            finite(rotations_xyzw.iter().copied().filter(about_z).collect())
+        }
+        (Symmetry::Finite { rotations_xyzw: ra }, Symmetry::Finite { rotations_xyzw: rb }) => {
+            finite(
+                ra.iter()
+                    .copied()
+                    .filter(|q| {
+                        rb.iter()
+                            .any(|p| quaternion(q).angle_to(&quaternion(p)) < 1e-6)
+                    })
+                    .collect(),
+            )
+        }
+    }
+}
+
 /// The half-turn about the x axis through the centre of the model's bounding box,
 /// `object_from_flipped`, when it nearly keeps the model (within `FLIP_AMBIGUITY_M`).
 pub fn model_flip(model: &PointCloud) -> Option<Isometry3<f64>> {
     let points = &model.points;
-    let tree = KdTree3::new(points).ok()?;
+    let surface = Surface {
+        tree: KdTree3::new(points).ok()?,
+        points,
+        normals: None,
+    };
     let (lo, hi) = model.bounds()?;
     let centre = Point3::from((lo.coords + hi.coords) / 2.0);
     let half_turn = UnitQuaternion::from_scaled_axis(Vector3::x() * std::f64::consts::PI);
-    maps_onto_model(&tree, points, &centre, &half_turn, FLIP_AMBIGUITY_M).then(|| {
+    maps_onto_model(&surface, points, &centre, &half_turn, FLIP_AMBIGUITY_M).then(|| {
         Translation3::from(centre.coords)
             * Isometry3::from_parts(Translation3::identity(), half_turn)
             * Translation3::from(-centre.coords)
@@ -322,5 +420,110 @@ mod tests {
         let canonical = canonical_pose(&world_from_plate, &Symmetry::AboutZ);
         assert!(pinned.rotation.angle_to(&canonical.rotation) < 1e-9);
         assert!((pinned.translation.vector - canonical.translation.vector).norm() < 1e-9);
+    }
+
+    /// A model the way the learner gets it (the recording's description, sampled with face
+    /// normals): a prism of the regular `sides`-gon of circumradius `r` and height `h` standing
+    /// on its origin, with the peg task's 2 × 1.6 × 3 cm grip block on top when `grip`.
+    fn prism_model(sides: usize, r: f64, h: f64, grip: bool) -> PointCloud {
+        use crate::ingest::{ObjectDescription, ObjectPiece, PieceShape};
+        let mut vertices = Vec::new();
+        for z in [0.0, h] {
+            for k in 0..sides {
+                let a = std::f64::consts::TAU * k as f64 / sides as f64;
+                vertices.push(Point3::new(r * a.cos(), r * a.sin(), z));
+            }
+        }
+        let mut faces = Vec::new();
+        for k in 1..sides - 1 {
+            faces.push([0, k + 1, k]);
+            faces.push([sides, sides + k, sides + k + 1]);
+        }
+        for k in 0..sides {
+            let next = (k + 1) % sides;
+            faces.push([k, next, sides + next]);
+            faces.push([k, sides + next, sides + k]);
+        }
+        let mut pieces = vec![ObjectPiece {
+            shape: PieceShape::Mesh { vertices, faces },
+            object_from_piece: Isometry3::identity(),
+            collides: true,
+        }];
+        if grip {
+            pieces.push(ObjectPiece {
+                shape: PieceShape::Box {
+                    half_extents: Vector3::new(0.010, 0.008, 0.015),
+                },
+                object_from_piece: Isometry3::translation(0.0, 0.0, h + 0.015),
+                collides: true,
+            });
+        }
+        crate::grounding::ObjectModel::from_description(&ObjectDescription {
+            name: "peg".into(),
+            mask_id: 1,
+            joint: "free".into(),
+            parent: String::new(),
+            pieces,
+        })
+        .unwrap()
+        .points_in_object
+    }
+
+    #[test]
+    fn a_hexagonal_peg_is_no_cylinder_and_a_sixteen_sided_prism_is() {
+        // The peg task's hexagon (16 mm circumradius) and 24-gon pegs with their grip block:
+        // only the half turn about z keeps them (the block's), so the peg's turn in the grasp
+        // is kept and the peg goes into its hole turned as in the demo.
+        let half_turn_z = |s: &Option<Symmetry>| match s {
+            Some(Symmetry::Finite { rotations_xyzw }) => rotations_xyzw
+                .iter()
+                .any(|q| (q[2].abs() - 1.0).abs() < 1e-9),
+            _ => false,
+        };
+        let hexagon = model_symmetry(&prism_model(6, 0.016, 0.03, true));
+        assert!(half_turn_z(&hexagon), "hexagonal peg: {hexagon:?}");
+        let round = model_symmetry(&prism_model(24, 0.015, 0.03, true));
+        assert!(
+            half_turn_z(&round),
+            "round peg with its grip block: {round:?}"
+        );
+        // A bare hexagonal prism is no cylinder either; the sim's 16-sided stand-in for one is.
+        assert!(!matches!(
+            model_symmetry(&prism_model(6, 0.016, 0.03, false)),
+            Some(Symmetry::AboutZ)
+        ));
+        assert_eq!(
+            model_symmetry(&prism_model(16, 0.04, 0.1, false)),
+            Some(Symmetry::AboutZ)
+        );
+    }
+
+    #[test]
+    fn demos_share_the_turns_every_model_keeps() {
+        let half_z = [0.0, 0.0, 1.0, 0.0];
+        let half_x = [1.0, 0.0, 0.0, 0.0];
+        let finite = |r: &[[f64; 4]]| Symmetry::Finite {
+            rotations_xyzw: r.to_vec(),
+        };
+        // A hexagonal peg and an arch (no turn keeps it) share nothing.
+        let hexagon = model_symmetry(&prism_model(6, 0.016, 0.03, true)).unwrap();
+        assert_eq!(common_symmetry(&hexagon, &finite(&[])), None);
+        // A box and a cylinder share the box's turns about z; two boxes their common turns.
+        assert_eq!(
+            common_symmetry(&Symmetry::AboutZ, &finite(&[half_z, half_x])),
+            Some(finite(&[half_z]))
+        );
+        assert_eq!(
+            common_symmetry(
+                &finite(&[half_x, half_z]),
+                &finite(&[[0.0, 0.0, -1.0, 0.0]])
+            ),
+            Some(finite(&[half_z]))
+        );
+        assert_eq!(
+            common_symmetry(&Symmetry::Spherical, &Symmetry::AboutZ),
+            Some(Symmetry::AboutZ)
+        );
+        assert_eq!(common_symmetry(&finite(&[half_x]), &Symmetry::AboutZ), None);
     }
 }
