@@ -179,8 +179,10 @@ pub fn learn(
     params: &LearnerParams,
 ) -> Result<LearnedTask, LearnError> {
     let started = Instant::now();
-    // One symmetry per object for all the demos: the turns every demo's model of it keeps
-    // (an object some demo's model does not keep under any turn has none).
+    // Each demo's tracks are made canonical under its own models' symmetries (the tracker may
+    // have returned any of the equal poses of a symmetric model); the skill keeps, per object,
+    // the turns every demo's model of it keeps (none when some demo's model has none): those
+    // are the only turns it may take the object's pose modulo on a scene it has not seen.
     let per_demo: Vec<Vec<(String, Symmetry)>> =
         demos.iter().map(|d| symmetries(d.models)).collect();
     let common: Vec<(String, Symmetry)> = per_demo
@@ -200,7 +202,6 @@ pub fn learn(
                 .collect()
         })
         .unwrap_or_default();
-    let symmetric: Vec<Vec<(String, Symmetry)>> = vec![common; demos.len()];
     let flips: Vec<Vec<(String, Isometry3<f64>)>> = demos.iter().map(|d| flips(d.models)).collect();
     // Demos without contact that end with the hand at rest on an object: one reach segment.
     let reached: Vec<Option<GroundedDemo>> = demos
@@ -210,7 +211,7 @@ pub fn learn(
     let prepared: Vec<GroundedDemo> = demos
         .iter()
         .zip(&reached)
-        .zip(symmetric.iter().zip(&flips))
+        .zip(per_demo.iter().zip(&flips))
         .enumerate()
         .map(|(i, ((d, r), (s, f)))| {
             let demo = r.as_ref().unwrap_or(d.demo);
@@ -222,13 +223,8 @@ pub fn learn(
         .zip(&prepared)
         .map(|(d, demo)| DemoInput { demo, ..*d })
         .collect();
-    let symmetric_first: BTreeMap<String, Symmetry> = symmetric
-        .first()
-        .cloned()
-        .unwrap_or_default()
-        .into_iter()
-        .collect();
-    let mut learned = learn_prepared(&inputs, &symmetric_first, reasoner, params)?;
+    let common: BTreeMap<String, Symmetry> = common.into_iter().collect();
+    let mut learned = learn_prepared(&inputs, &common, reasoner, params)?;
     learned.timing_s = started.elapsed().as_secs_f64();
     Ok(learned)
 }
