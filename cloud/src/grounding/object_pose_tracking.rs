@@ -1061,13 +1061,16 @@ mod tests {
         assert!((tracker.up_in_camera.unwrap().y + 1.0).abs() < 1e-12);
     }
 
+    /// Boxes as (centre, half extents) in the object frame.
+    type Boxes = Vec<(Vector3<f64>, Vector3<f64>)>;
+
     /// A microwave-like body (the sim's `_hinged` build: 34 × 24 × 19 cm, 1 cm walls, open
     /// front with a control panel over its right 28 %), origin at the middle of its base front
     /// edge, front facing +x. Its door is a separate object.
-    fn thin_walled_cabinet() -> (ObjectModel, Vec<(Vector3<f64>, Vector3<f64>)>) {
+    fn thin_walled_cabinet() -> (ObjectModel, Boxes) {
         let (w, d, h, t) = (0.34, 0.24, 0.19, 0.01);
         let pw = w * 0.28;
-        let boxes = vec![
+        let boxes = [
             (
                 Vector3::new(-d / 2.0, 0.0, t / 2.0),
                 Vector3::new(d / 2.0, w / 2.0, t / 2.0),
@@ -1135,7 +1138,9 @@ mod tests {
                 (p.y / p.z / BIN).floor() as i64,
             )
         };
-        let mut nearest: HashMap<(i64, i64), (f64, Option<Point3<f64>>)> = HashMap::new();
+        // Per ray bin: the nearest depth, and the point when it is the model's.
+        type Nearest = HashMap<(i64, i64), (f64, Option<Point3<f64>>)>;
+        let mut nearest: Nearest = HashMap::new();
         let mut put = |p: Point3<f64>, own: bool| {
             let e = nearest.entry(key(&p)).or_insert((f64::INFINITY, None));
             if p.z < e.0 {
