@@ -29,7 +29,7 @@ use super::manipulation_constraints::{
     ManipulationDemo, ProgramCheckParams, learn_manipulation_constraints,
 };
 use super::object_properties::{gripper_properties, properties};
-use super::object_symmetry::{model_flip, model_symmetry};
+use super::object_symmetry::{common_symmetry, model_flip, model_symmetry};
 use super::reach::{ReachParams, with_reach_segment};
 use crate::grounding::ObjectModel;
 use crate::reasoner::offline::{mentions, release_gap_frames};
@@ -179,8 +179,29 @@ pub fn learn(
     params: &LearnerParams,
 ) -> Result<LearnedTask, LearnError> {
     let started = Instant::now();
-    let symmetric: Vec<Vec<(String, Symmetry)>> =
+    // Each demo's tracks are made canonical under its own models' symmetries (the tracker may
+    // have returned any of the equal poses of a symmetric model); the skill keeps, per object,
+    // the turns every demo's model of it keeps (none when some demo's model has none): those
+    // are the only turns it may take the object's pose modulo on a scene it has not seen.
+    let per_demo: Vec<Vec<(String, Symmetry)>> =
         demos.iter().map(|d| symmetries(d.models)).collect();
+    let common: Vec<(String, Symmetry)> = per_demo
+        .first()
+        .map(|first| {
+            first
+                .iter()
+                .filter_map(|(name, s)| {
+                    per_demo[1..]
+                        .iter()
+                        .try_fold(s.clone(), |shared, other| {
+                            let theirs = other.iter().find(|(n, _)| n == name)?;
+                            common_symmetry(&shared, &theirs.1)
+                        })
+                        .map(|s| (name.clone(), s))
+                })
+                .collect()
+        })
+        .unwrap_or_default();
     let flips: Vec<Vec<(String, Isometry3<f64>)>> = demos.iter().map(|d| flips(d.models)).collect();
     // Demos without contact that end with the hand at rest on an object: one reach segment.
     let reached: Vec<Option<GroundedDemo>> = demos
@@ -190,7 +211,7 @@ pub fn learn(
     let prepared: Vec<GroundedDemo> = demos
         .iter()
         .zip(&reached)
-        .zip(symmetric.iter().zip(&flips))
+        .zip(per_demo.iter().zip(&flips))
         .enumerate()
         .map(|(i, ((d, r), (s, f)))| {
             let demo = r.as_ref().unwrap_or(d.demo);
@@ -202,13 +223,8 @@ pub fn learn(
         .zip(&prepared)
         .map(|(d, demo)| DemoInput { demo, ..*d })
         .collect();
-    let symmetric_first: BTreeMap<String, Symmetry> = symmetric
-        .first()
-        .cloned()
-        .unwrap_or_default()
-        .into_iter()
-        .collect();
-    let mut learned = learn_prepared(&inputs, &symmetric_first, reasoner, params)?;
+    let common: BTreeMap<String, Symmetry> = common.into_iter().collect();
+    let mut learned = learn_prepared(&inputs, &common, reasoner, params)?;
     learned.timing_s = started.elapsed().as_secs_f64();
     Ok(learned)
 }
