@@ -23,6 +23,19 @@
 //! As in the paper, the threshold has no hysteresis: a distance hovering around ε (fingers
 //! opening next to an object) can give a short re-contact right after a release.
 //!
+//! **Approach markers.** A held object may be brought to another without touching it (a cup
+//! poured into another from above its rim, a watering can over a plant): its interaction with
+//! that object is no contact, yet it is what the hand does with the object. For each hold (a
+//! hand–object interval) the candidates are the objects seen at least ε_a from the held object
+//! when the hold begins, ε_a = `approach_extents` times the held object's extent (the largest
+//! diagonal of its cloud's bounding box over the demo: "brought next to it"). When the held
+//! object touches none of them (d < ε: it is put on or against it, which the ε markers
+//! describe), the candidate it comes nearest to, if within ε_a, gets an interval from the first
+//! frame within ε_a (t_b of the marker equation with ε_a for ε) to the end of the hold: what
+//! the held object does there until it is let go (a tilt, a pour) is the interaction, even
+//! where it moves away again. Objects not seen when the hold begins (contents hidden inside
+//! the held object) are no candidates. These intervals pass the γ filter like the others.
+//!
 //! Pairs: the hand against every object, and every two objects. The table and the background
 //! are ignored by default (everything rests on the table). Object–object contact present from
 //! the first frame is scene layout, not an interaction (objects resting on or in each other,
@@ -69,6 +82,9 @@ pub struct VideoParsingParams {
     /// closed on the object within this of their narrowest opening over the interval, metres.
     /// `None` keeps the ε markers as they are.
     pub grip_tolerance_m: Option<f64>,
+    /// ε_a of the approach markers in extents of the held object (see the module docs);
+    /// `None` finds none.
+    pub approach_extents: Option<f64>,
 }
 
 impl Default for VideoParsingParams {
@@ -83,6 +99,7 @@ impl Default for VideoParsingParams {
             keep_initial_object_contacts: false,
             sampling_width_px: 320,
             grip_tolerance_m: Some(0.002),
+            approach_extents: Some(1.0),
         }
     }
 }
@@ -197,6 +214,31 @@ pub fn grip_markers(
     (begin, end.max(begin))
 }
 
+/// The approach marker of one hold `[h_b, h_e]` (sequence indices) of an object against another
+/// object, from their distances `distances_m`: the first index in the hold within `radius_m`
+/// (ε_a), when the other object is seen at least `radius_m` away as the hold begins and the two
+/// are never within ε in it (a contact gives the ε markers instead). Returns `(t_b, the nearest
+/// distance in the hold)`.
+pub fn approach_marker(
+    distances_m: &[f64],
+    hold: (usize, usize),
+    epsilon_m: f64,
+    radius_m: f64,
+) -> Option<(usize, f64)> {
+    let (h_b, h_e) = hold;
+    let d = distances_m.get(h_b..=h_e.min(distances_m.len().checked_sub(1)?))?;
+    if !d
+        .first()
+        .is_some_and(|&d0| d0.is_finite() && d0 >= radius_m)
+        || d.iter().any(|&x| x < epsilon_m)
+    {
+        return None;
+    }
+    let t_b = d.iter().position(|&x| x < radius_m)?;
+    let nearest = d.iter().copied().fold(f64::INFINITY, f64::min);
+    Some((h_b + t_b, nearest))
+}
+
 /// Length of the polyline through the known positions from index `from` to `to` (inclusive);
 /// unknown positions (`None`) are skipped.
 pub fn path_length(positions: &[Option<Point3<f64>>], from: usize, to: usize) -> f64 {
@@ -250,6 +292,8 @@ pub struct VideoParser {
     hand_positions: Vec<Option<Point3<f64>>>,
     /// Gripper opening per frame: the width channel, else the thumb-tip to index-tip distance.
     openings: Vec<Option<f64>>,
+    /// Per entity: the largest bounding-box diagonal of its cloud so far (m).
+    extents_m: Vec<f64>,
 }
 
 impl VideoParser {
@@ -317,11 +361,12 @@ impl VideoParser {
         }
         Ok(Self {
             params,
-            entities,
             pairs,
             frame_indices: Vec::new(),
             hand_positions: Vec::new(),
             openings: Vec::new(),
+            extents_m: vec![0.0; entities.len()],
+            entities,
         })
     }
 
@@ -381,6 +426,11 @@ impl VideoParser {
             };
             clouds.push(cloud);
         }
+        for (extent, cloud) in self.extents_m.iter_mut().zip(&clouds) {
+            if let Some((lo, hi)) = cloud.bounds() {
+                *extent = extent.max((hi - lo).norm());
+            }
+        }
         let trees = clouds
             .iter()
             .map(|c| (!c.is_empty()).then(|| KdTree3::new(&c.points)).transpose())
@@ -427,6 +477,15 @@ impl VideoParser {
             return Err(VideoParsingError::NoFrames);
         }
         let mut intervals = Vec::new();
+        // Holds: (held entity, t_b, t_e) of the kept hand–object intervals, sequence indices.
+        let mut holds: Vec<(usize, usize, usize)> = Vec::new();
+        let interval = |pair: &Pair, t_b: usize, t_e: usize, hand_path_m: f64| ContactInterval {
+            a: self.entities[pair.a].1.clone(),
+            b: self.entities[pair.b].1.clone(),
+            begin_frame: self.frame_indices[t_b],
+            end_frame: self.frame_indices[t_e],
+            hand_path_m,
+        };
         for pair in &self.pairs {
             for (t_b, t_e) in contact_markers(&pair.distances_m, self.params.epsilon_m) {
                 if !pair.involves_hand && t_b == 0 && !self.params.keep_initial_object_contacts {
@@ -442,13 +501,57 @@ impl VideoParser {
                     }
                     _ => (t_b, t_e),
                 };
-                intervals.push(ContactInterval {
-                    a: self.entities[pair.a].1.clone(),
-                    b: self.entities[pair.b].1.clone(),
-                    begin_frame: self.frame_indices[t_b],
-                    end_frame: self.frame_indices[t_e],
-                    hand_path_m,
-                });
+                if pair.involves_hand {
+                    // The hand is entity 0: the other one is held.
+                    holds.push((pair.a.max(pair.b), t_b, t_e));
+                }
+                intervals.push(interval(pair, t_b, t_e, hand_path_m));
+            }
+        }
+        if let Some(extents) = self.params.approach_extents {
+            for &(held, h_b, h_e) in &holds {
+                let radius = extents * self.extents_m[held];
+                let other_held = |e: usize| {
+                    holds
+                        .iter()
+                        .any(|&(o, b, t)| o == e && b <= h_e && t >= h_b)
+                };
+                // The candidates: objects seen at least ε_a off as the hold begins.
+                let candidates: Vec<&Pair> = self
+                    .pairs
+                    .iter()
+                    .filter(|p| !p.involves_hand && (p.a == held || p.b == held))
+                    .filter(|p| !other_held(if p.a == held { p.b } else { p.a }))
+                    .filter(|p| {
+                        p.distances_m
+                            .get(h_b)
+                            .is_some_and(|d0| d0.is_finite() && *d0 >= radius)
+                    })
+                    .collect();
+                // Put on or against one of them: the ε markers describe it.
+                let touches = |p: &Pair| {
+                    p.distances_m
+                        .iter()
+                        .take(h_e + 1)
+                        .skip(h_b)
+                        .any(|&d| d < self.params.epsilon_m)
+                };
+                if candidates.iter().any(|p| touches(p)) {
+                    continue;
+                }
+                let nearest = candidates
+                    .iter()
+                    .filter_map(|p| {
+                        approach_marker(&p.distances_m, (h_b, h_e), self.params.epsilon_m, radius)
+                            .map(|(t_b, d)| (*p, t_b, d))
+                    })
+                    .min_by(|x, y| x.2.total_cmp(&y.2));
+                if let Some((pair, t_b, _)) = nearest {
+                    let hand_path_m = path_length(&self.hand_positions, t_b, h_e);
+                    if hand_path_m >= self.params.gamma_m {
+                        intervals.push(interval(pair, t_b, h_e, hand_path_m));
+                    }
+                }
             }
         }
         intervals.sort_by(|x, y| {
@@ -564,6 +667,115 @@ mod tests {
         assert_relative_eq!(cloud_distance(Some(&tree), &b), 0.3, epsilon = 1e-12);
         assert_eq!(cloud_distance(None, &b), f64::INFINITY);
         assert_eq!(cloud_distance(Some(&tree), &[]), f64::INFINITY);
+    }
+
+    #[test]
+    fn approach_marker_of_a_held_object_brought_near_another() {
+        let r = 0.05;
+        // Carried from 12 cm to 3 cm (never within ε), tilted away to 9 cm, back to 3 cm.
+        let d = [0.12, 0.12, 0.08, 0.045, 0.03, 0.06, 0.09, 0.03, 0.07];
+        assert_eq!(approach_marker(&d, (1, 8), EPS, r), Some((3, 0.03)));
+        // A contact within the hold: the ε markers describe it, no approach.
+        let mut touching = d;
+        touching[4] = 0.01;
+        assert_eq!(approach_marker(&touching, (1, 8), EPS, r), None);
+        // Starting the hold already near (a lid lifted off its pan) or never near: none.
+        assert_eq!(approach_marker(&d, (4, 8), EPS, r), None);
+        assert_eq!(approach_marker(&[0.2, 0.1, 0.06], (0, 2), EPS, r), None);
+        // An object not seen as the hold begins is no candidate.
+        assert_eq!(
+            approach_marker(&[f64::INFINITY, 0.04], (0, 1), EPS, r),
+            None
+        );
+        assert_eq!(approach_marker(&d, (7, 20), EPS, r), None);
+    }
+
+    /// A parser over gripper, source, target and a distractor with given distances per pair.
+    fn parser_with(distances: &[(&str, &str, Vec<f64>)], openings: Vec<f64>) -> VideoParser {
+        let labels: BTreeMap<u16, String> =
+            [(1, "gripper"), (2, "source"), (3, "target"), (4, "vase")]
+                .into_iter()
+                .map(|(id, n)| (id, n.to_owned()))
+                .collect();
+        let mut parser = VideoParser::new(&labels, VideoParsingParams::default()).unwrap();
+        let n = openings.len();
+        for pair in &mut parser.pairs {
+            let (a, b) = (&parser.entities[pair.a].1, &parser.entities[pair.b].1);
+            pair.distances_m = distances
+                .iter()
+                .find(|(x, y, _)| {
+                    (x, y) == (&a.as_str(), &b.as_str()) || (y, x) == (&a.as_str(), &b.as_str())
+                })
+                .map_or(vec![1.0; n], |(_, _, d)| d.clone());
+        }
+        parser.frame_indices = (0..n as u64).collect();
+        // The hand moves 2 cm a frame.
+        parser.hand_positions = (0..n)
+            .map(|t| Some(Point3::new(0.02 * t as f64, 0.0, 0.0)))
+            .collect();
+        parser.openings = openings.into_iter().map(Some).collect();
+        // Every object is 5 cm across: ε_a = 5 cm.
+        parser.extents_m = vec![0.05; parser.entities.len()];
+        parser
+    }
+
+    #[test]
+    fn a_held_object_brought_over_another_gets_an_interval_to_the_end_of_the_hold() {
+        // Grasped at frame 2 (the fingers close on 5 cm), held to the end; carried from 10 cm
+        // off the target to 3 cm at frame 6, tilted away (8 cm), back; the vase stays 20 cm off
+        // then passes at 4.5 cm — the target comes nearer.
+        let openings = vec![
+            0.08, 0.08, 0.05, 0.05, 0.05, 0.05, 0.05, 0.05, 0.05, 0.05, 0.05, 0.05,
+        ];
+        let grip = vec![0.05, 0.01, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
+        let to_target = vec![
+            0.1, 0.1, 0.1, 0.1, 0.08, 0.06, 0.03, 0.05, 0.08, 0.08, 0.04, 0.03,
+        ];
+        let to_vase = vec![0.2, 0.2, 0.2, 0.2, 0.2, 0.1, 0.045, 0.1, 0.2, 0.2, 0.2, 0.2];
+        let spans_of = |vase: Vec<f64>, target: Vec<f64>| -> Vec<(String, String, u64, u64)> {
+            parser_with(
+                &[
+                    ("gripper", "source", grip.clone()),
+                    ("source", "target", target),
+                    ("source", "vase", vase),
+                ],
+                openings.clone(),
+            )
+            .finish()
+            .unwrap()
+            .into_iter()
+            .map(|i| (i.a, i.b, i.begin_frame, i.end_frame))
+            .collect()
+        };
+        let poured = vec![
+            ("gripper".to_owned(), "source".to_owned(), 2, 11),
+            ("source".to_owned(), "target".to_owned(), 6, 11),
+        ];
+        assert_eq!(spans_of(to_vase, to_target.clone()), poured);
+        // Something hidden as the hold begins (contents of the held object) that shows next to
+        // it later is no candidate, and its contact (an ε interval of its own) puts the held
+        // object nowhere.
+        let mut contents = vec![f64::INFINITY; 12];
+        contents[7..].fill(0.005);
+        let spans = spans_of(contents, to_target.clone());
+        assert!(spans.contains(&poured[1]), "{spans:?}");
+        // Put down on the target (a contact in the hold): only the ε interval of the contact.
+        let mut placed = to_target;
+        placed[8..].fill(0.005);
+        let intervals = parser_with(
+            &[("gripper", "source", grip), ("source", "target", placed)],
+            openings,
+        )
+        .finish()
+        .unwrap();
+        let spans: Vec<(&str, &str, u64, u64)> = intervals
+            .iter()
+            .map(|i| (i.a.as_str(), i.b.as_str(), i.begin_frame, i.end_frame))
+            .collect();
+        assert_eq!(
+            spans,
+            [("gripper", "source", 2, 11), ("source", "target", 8, 11)]
+        );
     }
 
     fn labels() -> BTreeMap<u16, String> {

@@ -54,6 +54,18 @@ impl OpeningTrack {
         }
         None
     }
+
+    /// The last frame the fingers hold after `grasp_frame`: the release
+    /// ([`Self::release_after`]), or, when they never open again, the last reading (the
+    /// recording ends with the object still held). `None` without a reading after the grasp.
+    pub fn held_until(&self, grasp_frame: u32) -> Option<u32> {
+        self.release_after(grasp_frame).or_else(|| {
+            self.frames
+                .last()
+                .copied()
+                .filter(|&last| last >= grasp_frame)
+        })
+    }
 }
 
 /// The opening track of a recording: its gripper width channel, else its hand keypoints;
@@ -100,5 +112,10 @@ mod tests {
         let held = OpeningTrack::from_pairs((0..5).map(|f| (f, 0.05)));
         assert_eq!(held.release_after(1), None);
         assert_eq!(OpeningTrack::default().release_after(0), None);
+        // … they hold it to the last reading; a release is where the fingers open.
+        assert_eq!(held.held_until(1), Some(4));
+        assert_eq!(track.held_until(3), Some(7));
+        assert_eq!(held.held_until(9), None);
+        assert_eq!(OpeningTrack::default().held_until(0), None);
     }
 }

@@ -8,6 +8,7 @@
 //!   nothing;
 //! - the segments that hold an object (its grasp, a manipulation with it as the tool) end at
 //!   the release — the last frame before the fingers open ([`OpeningTrack::release_after`]),
+//!   the last frame of the recording when the fingers never open again,
 //!   or, in a recording without the opening, the last frame at which the object still moves
 //!   with the gripper. What the gripper does after letting go (backing off, lifting away) is
 //!   no part of the skill, and a grasp's t_e before the release (the contact marker lost the
@@ -80,8 +81,10 @@ pub fn prepare_demo(
             }
         }
         // The fingers opening is the release itself; the divergence is its sign without them.
-        if let Some(opened) = opening.and_then(|o| o.release_after(grasp.frame)) {
-            release = opened;
+        // Fingers that never open hold the object to the end, whatever its tracked pose does
+        // (a cup re-detected upside down while the gripper hides it is still in the hand).
+        if let Some(held) = opening.and_then(|o| o.held_until(grasp.frame)) {
+            release = held;
         }
         // Only an object carried further than γ is held (a pressed button is not).
         let moved = match (object.at(grasp.frame), object.at(release)) {
