@@ -20,6 +20,10 @@
 //! (hand demos), else the centroid of its cloud; in the world frame when the camera pose is
 //! known, so a moving camera adds no path.
 //!
+//! A grasp whose ε contact is lost for a while with the fingers still closed on the object (the
+//! hand hides it, or its visible side turns away from the fingers) is one contact
+//! ([`join_grasp_gaps`]).
+//!
 //! As in the paper, the threshold has no hysteresis: a distance hovering around ε (fingers
 //! opening next to an object) can give a short re-contact right after a release.
 //!
@@ -29,8 +33,8 @@
 //! hand–object interval) the candidates are the objects seen at least ε_a from the held object
 //! when the hold begins, ε_a = `approach_extents` times the held object's extent (the largest
 //! diagonal of its cloud's bounding box over the demo: "brought next to it"). When the held
-//! object touches none of them (d < ε: it is put on or against it, which the ε markers
-//! describe), the candidate it comes nearest to, if within ε_a, gets an interval from the first
+//! object has no kept ε interval with any of them in the hold (it is put on or against it,
+//! which the ε markers describe; a graze shorter than γ is no such interval), the candidate it comes nearest to, if within ε_a, gets an interval from the first
 //! frame within ε_a (t_b of the marker equation with ε_a for ε) to the end of the hold: what
 //! the held object does there until it is let go (a tilt, a pour) is the interaction, even
 //! where it moves away again. Objects not seen when the hold begins (contents hidden inside
@@ -214,15 +218,49 @@ pub fn grip_markers(
     (begin, end.max(begin))
 }
 
+/// Hand–object markers `[t_b, t_e]` (in order, ε markers) with the gaps of a grasp joined:
+/// when the fingers closed on the object in the first interval (open wider than `tolerance_m`
+/// past their narrowest over it at its t_b) and stayed closed to the next one (every known
+/// opening from the first interval's end to the next t_b within `tolerance_m` of that
+/// narrowest), the object never left the hand — the hand hid it, or its visible side turned
+/// away from the fingers. A push with closed fingers, and fingers that open between, keep
+/// their intervals.
+pub fn join_grasp_gaps(
+    markers: &[(usize, usize)],
+    openings: &[Option<f64>],
+    tolerance_m: f64,
+) -> Vec<(usize, usize)> {
+    let known = |range: std::ops::Range<usize>| -> Vec<f64> {
+        range
+            .filter_map(|t| openings.get(t).copied().flatten())
+            .collect()
+    };
+    let mut out: Vec<(usize, usize)> = Vec::with_capacity(markers.len());
+    for &(t_b, t_e) in markers {
+        if let Some(last) = out.last_mut() {
+            let (b, e) = *last;
+            let held = known(b..e);
+            let narrowest = held.iter().copied().fold(f64::INFINITY, f64::min);
+            let grasped = held.first().is_some_and(|w| *w > narrowest + tolerance_m);
+            let gap = known(e.saturating_sub(1)..t_b + 1);
+            let closed = !gap.is_empty() && gap.iter().all(|w| *w <= narrowest + tolerance_m);
+            if grasped && closed {
+                last.1 = t_e;
+                continue;
+            }
+        }
+        out.push((t_b, t_e));
+    }
+    out
+}
+
 /// The approach marker of one hold `[h_b, h_e]` (sequence indices) of an object against another
 /// object, from their distances `distances_m`: the first index in the hold within `radius_m`
-/// (ε_a), when the other object is seen at least `radius_m` away as the hold begins and the two
-/// are never within ε in it (a contact gives the ε markers instead). Returns `(t_b, the nearest
-/// distance in the hold)`.
+/// (ε_a), when the other object is seen at least `radius_m` away as the hold begins. Returns
+/// `(t_b, the nearest distance in the hold)`.
 pub fn approach_marker(
     distances_m: &[f64],
     hold: (usize, usize),
-    epsilon_m: f64,
     radius_m: f64,
 ) -> Option<(usize, f64)> {
     let (h_b, h_e) = hold;
@@ -230,7 +268,6 @@ pub fn approach_marker(
     if !d
         .first()
         .is_some_and(|&d0| d0.is_finite() && d0 >= radius_m)
-        || d.iter().any(|&x| x < epsilon_m)
     {
         return None;
     }
@@ -479,6 +516,8 @@ impl VideoParser {
         let mut intervals = Vec::new();
         // Holds: (held entity, t_b, t_e) of the kept hand–object intervals, sequence indices.
         let mut holds: Vec<(usize, usize, usize)> = Vec::new();
+        // Kept object–object contacts: (a, b, t_b, t_e).
+        let mut contacts: Vec<(usize, usize, usize, usize)> = Vec::new();
         let interval = |pair: &Pair, t_b: usize, t_e: usize, hand_path_m: f64| ContactInterval {
             a: self.entities[pair.a].1.clone(),
             b: self.entities[pair.b].1.clone(),
@@ -487,7 +526,13 @@ impl VideoParser {
             hand_path_m,
         };
         for pair in &self.pairs {
-            for (t_b, t_e) in contact_markers(&pair.distances_m, self.params.epsilon_m) {
+            let mut markers = contact_markers(&pair.distances_m, self.params.epsilon_m);
+            if pair.involves_hand
+                && let Some(tolerance) = self.params.grip_tolerance_m
+            {
+                markers = join_grasp_gaps(&markers, &self.openings, tolerance);
+            }
+            for (t_b, t_e) in markers {
                 if !pair.involves_hand && t_b == 0 && !self.params.keep_initial_object_contacts {
                     continue;
                 }
@@ -504,6 +549,8 @@ impl VideoParser {
                 if pair.involves_hand {
                     // The hand is entity 0: the other one is held.
                     holds.push((pair.a.max(pair.b), t_b, t_e));
+                } else {
+                    contacts.push((pair.a, pair.b, t_b, t_e));
                 }
                 intervals.push(interval(pair, t_b, t_e, hand_path_m));
             }
@@ -530,11 +577,9 @@ impl VideoParser {
                     .collect();
                 // Put on or against one of them: the ε markers describe it.
                 let touches = |p: &Pair| {
-                    p.distances_m
+                    contacts
                         .iter()
-                        .take(h_e + 1)
-                        .skip(h_b)
-                        .any(|&d| d < self.params.epsilon_m)
+                        .any(|&(a, b, t_b, t_e)| (a, b) == (p.a, p.b) && t_b <= h_e && t_e >= h_b)
                 };
                 if candidates.iter().any(|p| touches(p)) {
                     continue;
@@ -542,7 +587,7 @@ impl VideoParser {
                 let nearest = candidates
                     .iter()
                     .filter_map(|p| {
-                        approach_marker(&p.distances_m, (h_b, h_e), self.params.epsilon_m, radius)
+                        approach_marker(&p.distances_m, (h_b, h_e), radius)
                             .map(|(t_b, d)| (*p, t_b, d))
                     })
                     .min_by(|x, y| x.2.total_cmp(&y.2));
@@ -672,22 +717,45 @@ mod tests {
     #[test]
     fn approach_marker_of_a_held_object_brought_near_another() {
         let r = 0.05;
-        // Carried from 12 cm to 3 cm (never within ε), tilted away to 9 cm, back to 3 cm.
+        // Carried from 12 cm to 3 cm, tilted away to 9 cm, back to 3 cm.
         let d = [0.12, 0.12, 0.08, 0.045, 0.03, 0.06, 0.09, 0.03, 0.07];
-        assert_eq!(approach_marker(&d, (1, 8), EPS, r), Some((3, 0.03)));
-        // A contact within the hold: the ε markers describe it, no approach.
-        let mut touching = d;
-        touching[4] = 0.01;
-        assert_eq!(approach_marker(&touching, (1, 8), EPS, r), None);
+        assert_eq!(approach_marker(&d, (1, 8), r), Some((3, 0.03)));
         // Starting the hold already near (a lid lifted off its pan) or never near: none.
-        assert_eq!(approach_marker(&d, (4, 8), EPS, r), None);
-        assert_eq!(approach_marker(&[0.2, 0.1, 0.06], (0, 2), EPS, r), None);
+        assert_eq!(approach_marker(&d, (4, 8), r), None);
+        assert_eq!(approach_marker(&[0.2, 0.1, 0.06], (0, 2), r), None);
         // An object not seen as the hold begins is no candidate.
+        assert_eq!(approach_marker(&[f64::INFINITY, 0.04], (0, 1), r), None);
+        assert_eq!(approach_marker(&d, (7, 20), r), None);
+    }
+
+    #[test]
+    fn a_grasp_lost_for_a_moment_with_closed_fingers_is_one_hold() {
+        let tol = 0.002;
+        // Open 8 cm at the contact, closed on 6 cm from frame 1 on.
+        let grasp: Vec<Option<f64>> = (0..8)
+            .map(|t| Some(if t == 0 { 0.08 } else { 0.06 }))
+            .collect();
         assert_eq!(
-            approach_marker(&[f64::INFINITY, 0.04], (0, 1), EPS, r),
-            None
+            join_grasp_gaps(&[(0, 3), (5, 7)], &grasp, tol),
+            vec![(0, 7)]
         );
-        assert_eq!(approach_marker(&d, (7, 20), EPS, r), None);
+        // The fingers open in the gap: let go and grasped again.
+        let mut reopened = grasp.clone();
+        reopened[4] = Some(0.08);
+        assert_eq!(
+            join_grasp_gaps(&[(0, 3), (5, 7)], &reopened, tol),
+            vec![(0, 3), (5, 7)]
+        );
+        // Closed fingers all along (a push, twice): two contacts.
+        assert_eq!(
+            join_grasp_gaps(&[(0, 3), (5, 7)], &[Some(0.0); 8], tol),
+            vec![(0, 3), (5, 7)]
+        );
+        // Without a known opening nothing is joined.
+        assert_eq!(
+            join_grasp_gaps(&[(0, 3), (5, 7)], &[None; 8], tol),
+            vec![(0, 3), (5, 7)]
+        );
     }
 
     /// A parser over gripper, source, target and a distractor with given distances per pair.
@@ -759,6 +827,10 @@ mod tests {
         contents[7..].fill(0.005);
         let spans = spans_of(contents, to_target.clone());
         assert!(spans.contains(&poured[1]), "{spans:?}");
+        // A graze of the target shorter than γ (one frame, 2 cm of hand path) is no placement.
+        let mut grazed = to_target.clone();
+        grazed[6] = 0.015;
+        assert_eq!(spans_of(vec![0.2; 12], grazed), poured);
         // Put down on the target (a contact in the hold): only the ε interval of the contact.
         let mut placed = to_target;
         placed[8..].fill(0.005);
