@@ -27,7 +27,9 @@ use fmimic_shared::reasoner::{
 };
 use fmimic_shared::validate::Validate;
 
-use crate::reasoner::offline::trajectory_families::{carry, free_offset, path_distance};
+use crate::reasoner::offline::trajectory_families::{
+    carry, free_offset, free_parameter, path_distance,
+};
 
 use super::constrained_motion::{constrained_part, held_program, object_frame_motion};
 
@@ -71,6 +73,11 @@ pub struct LearnedConstraints {
     /// Demos (0-based) the accepted program does not reproduce: left out by the consensus.
     pub outlier_demos: Vec<usize>,
 }
+
+/// Coordinate search for a program's free parameters ([`free_parameter`]): passes over the
+/// parameters, and grid steps across each one's range.
+const FREE_SEARCH_PASSES: usize = 2;
+const FREE_SEARCH_STEPS: u32 = 12;
 
 fn positions(w: &[Waypoint]) -> Vec<Point3<f64>> {
     w.iter()
@@ -117,8 +124,9 @@ fn inputs_of(d: &ManipulationDemo, params: BTreeMap<String, f64>) -> ProgramInpu
 }
 
 /// Runs `program` on every demo's objects (with the demo's own placement offset when the
-/// program has one, [`free_offset`]); each demo's reproduction error (mean path distance to
-/// its target waypoints), or why the program failed.
+/// program has one, [`free_offset`], and the values of its free parameters in their declared
+/// ranges that reproduce the demo best, [`free_parameter`]); each demo's reproduction error
+/// (mean path distance to its target waypoints), or why the program failed.
 pub fn reproduction_errors(
     program: &SkillProgram,
     demos: &[ManipulationDemo],
@@ -127,6 +135,7 @@ pub fn reproduction_errors(
     let has_offset = free_offset::OFFSET_PARAMS
         .iter()
         .all(|p| program.source.contains(&format!("given.{p}")));
+    let free = free_parameter::declared(&program.source);
     demos
         .iter()
         .enumerate()
@@ -136,6 +145,7 @@ pub fn reproduction_errors(
                     .map_err(|e| format!("program error on demo {}: {e}", i + 1))
             };
             let mut target = target_waypoints(d);
+            let mut base: BTreeMap<String, f64> = BTreeMap::new();
             let mut out = run(BTreeMap::new())?;
             if has_offset {
                 // This demo's offset: where its path ends against where the program's does,
@@ -158,14 +168,36 @@ pub fn reproduction_errors(
                     // A carry is checked on its lift and put-down: the transit is free space.
                     target = carry::carried_part(&target, &positions(&target_motion));
                 }
-                let params = free_offset::OFFSET_PARAMS
+                base = free_offset::OFFSET_PARAMS
                     .iter()
                     .zip([want[0] - got[0], want[1] - got[1]])
                     .map(|(k, v)| ((*k).to_owned(), v))
                     .collect();
-                out = run(params)?;
+                out = run(base.clone())?;
             }
-            Ok(path_distance(&positions(&out), &positions(&target)))
+            let error = |out: &[Waypoint]| path_distance(&positions(out), &positions(&target));
+            if free.is_empty() {
+                return Ok(error(&out));
+            }
+            // Free parameters: this demo's values, by coordinate search over each one's range
+            // (the offset, if any, as found above).
+            let mut params = base;
+            let mut best = error(&out);
+            for _ in 0..FREE_SEARCH_PASSES {
+                for (name, lo, hi) in &free {
+                    for j in 0..=FREE_SEARCH_STEPS {
+                        let v = lo + (hi - lo) * f64::from(j) / f64::from(FREE_SEARCH_STEPS);
+                        let mut trial = params.clone();
+                        trial.insert(name.clone(), v);
+                        let e = error(&run(trial.clone())?);
+                        if e < best {
+                            best = e;
+                            params = trial;
+                        }
+                    }
+                }
+            }
+            Ok(best)
         })
         .collect()
 }

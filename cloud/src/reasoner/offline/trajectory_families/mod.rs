@@ -10,6 +10,7 @@
 mod arc;
 pub mod carry;
 pub mod free_offset;
+pub mod free_parameter;
 mod line;
 mod param_model;
 mod path;

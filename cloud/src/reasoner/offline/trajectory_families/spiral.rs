@@ -13,8 +13,8 @@
 use nalgebra::{Matrix3, Point3, Vector3};
 
 use super::{
-    DemoPath, FamilyFit, ParamModel, constant_rotation, num, path_distance, rotation_expr,
-    sample_count,
+    DemoPath, FamilyFit, ParamModel, constant_rotation, free_parameter, num, path_distance,
+    rotation_expr, sample_count,
 };
 
 const MAX_ROTATION_SPREAD_RAD: f64 = 0.26;
@@ -24,9 +24,6 @@ const MIN_TURNS: f64 = 1.0;
 const PLATEAU_BAND_M: f64 = 0.004;
 /// An approach or lift shorter than this is left out (m).
 const MIN_MOVE_M: f64 = 0.001;
-/// Grid of start angles (over one turn) and of sweeps (over the demos' range) for several demos.
-const START_STEPS: u32 = 24;
-const SWEEP_STEPS: u32 = 8;
 
 struct SpiralFit {
     centre: Point3<f64>,
@@ -228,12 +225,15 @@ pub(super) fn fit(demos: &[DemoPath<'_>]) -> Option<FamilyFit> {
     let (approach_s, duration, lift_s) = (time(0), time(1), time(2));
     let (has_approach, has_lift) = (approach.norm() > MIN_MOVE_M, lift.norm() > MIN_MOVE_M);
     // The path of the spiral from `theta0` over `sweep` on demo `d`'s objects.
-    let path_on = |d: &DemoPath<'_>, theta0: f64, sweep: f64, samples: usize| {
-        let c = Point3::new(
+    let model_centre = |d: &DemoPath<'_>| {
+        Point3::new(
             cx.value(d.master, d.slave),
             cy.value(d.master, d.slave),
             cz.value(d.master, d.slave),
-        );
+        )
+    };
+    let path_on = |d: &DemoPath<'_>, theta0: f64, sweep: f64, shift: [f64; 2], samples: usize| {
+        let c = model_centre(d) + shift[0] * first.e1 + shift[1] * first.e2;
         let (a, b) = (r0.value(d.master, d.slave), r1.value(d.master, d.slave));
         let last = (samples - 1) as f64;
         let mut pts: Vec<Point3<f64>> = (0..samples)
@@ -255,52 +255,99 @@ pub(super) fn fit(demos: &[DemoPath<'_>]) -> Option<FamilyFit> {
     let rms_of = |theta0: f64, sweep: f64, samples: usize| {
         let sq: f64 = demos
             .iter()
-            .map(|d| path_distance(&path_on(d, theta0, sweep, samples).0, &d.positions()).powi(2))
+            .map(|d| {
+                path_distance(
+                    &path_on(d, theta0, sweep, [0.0; 2], samples).0,
+                    &d.positions(),
+                )
+                .powi(2)
+            })
             .sum();
         (sq / k).sqrt()
     };
     // The start angle and the number of turns are no property of the objects: the demos start
-    // anywhere and turn 3½ or 5 times. With one demo they are its own; with several, the pair
-    // (on a grid over a turn of starts and the demos' range of sweeps) whose spiral keeps
-    // closest to all of them.
-    let (theta0, sweep) = if fits.len() == 1 {
-        (mean_theta0, sweeps[0])
+    // anywhere and turn 3½ or 5 times. With one demo they are its own; with several, the
+    // demos' mean, and both stay free (below).
+    let (theta0, sweep) = (mean_theta0, sweeps.iter().sum::<f64>() / k);
+    let longest = demos
+        .iter()
+        .map(|d| path_on(d, theta0, sweep, [0.0; 2], 200).1)
+        .fold(0.0f64, f64::max);
+    // With several demos the start and the sweep stay free (`free_parameter`), each demo
+    // reproduced with its own; the defaults are the pair above.
+    let free = fits.len() > 1;
+    // Each demo's centre across the plane from the model's (the demonstrator aims by eye).
+    let shifts: Vec<[f64; 2]> = demos
+        .iter()
+        .zip(&fits)
+        .map(|(d, f)| {
+            let off = f.centre - model_centre(d);
+            [off.dot(&first.e1), off.dot(&first.e2)]
+        })
+        .collect();
+    let range = |k: usize| {
+        shifts
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), s| {
+                (l.min(s[k]), h.max(s[k]))
+            })
+    };
+    let rms_m = if free {
+        let sq: f64 = demos
+            .iter()
+            .zip(&fits)
+            .zip(&shifts)
+            .map(|((d, f), shift)| {
+                let own = path_on(d, f.theta0, f.theta1 - f.theta0, *shift, 200).0;
+                path_distance(&own, &d.positions()).powi(2)
+            })
+            .sum();
+        (sq / k).sqrt()
     } else {
+        rms_of(theta0, sweep, 200)
+    };
+    let (start_and_sweep, sweep_range) = if free {
         let (lo, hi) = sweeps
             .iter()
             .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &s| {
                 (l.min(s), h.max(s))
             });
-        let mut best = (mean_theta0, sweeps.iter().sum::<f64>() / k, f64::INFINITY);
-        for i in 0..START_STEPS {
-            let theta0 =
-                mean_theta0 + std::f64::consts::TAU * f64::from(i) / f64::from(START_STEPS);
-            for j in 0..=SWEEP_STEPS {
-                let sweep = lo + (hi - lo) * f64::from(j) / f64::from(SWEEP_STEPS);
-                let e = rms_of(theta0, sweep, 100);
-                if e < best.2 {
-                    best = (theta0, sweep, e);
-                }
-            }
-        }
-        (best.0, best.1)
+        let pi = std::f64::consts::PI;
+        (
+            format!(
+                "{}{}{}{}",
+                free_parameter::declare("theta0", theta0 - pi, theta0 + pi, theta0),
+                free_parameter::declare("sweep", lo, hi, sweep),
+                free_parameter::declare("centre_u", range(0).0, range(0).1, 0.0),
+                free_parameter::declare("centre_v", range(1).0, range(1).1, 0.0),
+            ),
+            format!(
+                " (the demos' {:.1}–{:.1}, from any start)",
+                lo.abs().min(hi.abs()) / (2.0 * pi),
+                lo.abs().max(hi.abs()) / (2.0 * pi)
+            ),
+        )
+    } else {
+        (
+            format!(
+                "let theta0 = {};\nlet sweep = {};\nlet centre_u = 0.0;\nlet centre_v = 0.0;\n",
+                num(theta0),
+                num(sweep)
+            ),
+            String::new(),
+        )
     };
-    let longest = demos
-        .iter()
-        .map(|d| path_on(d, theta0, sweep, 200).1)
-        .fold(0.0f64, f64::max);
-    let rms_m = rms_of(theta0, sweep, 200);
     let v = |x: &Vector3<f64>| format!("[{}, {}, {}]", num(x.x), num(x.y), num(x.z));
     let source = format!(
         "// family: spiral — an Archimedean spiral of the slave keypoint in a plane of the master keypoint frame\n\
          // f_p\n\
-         let c = [{cx}, {cy}, {cz}];\n\
          let e1 = {e1};\n\
          let e2 = {e2};\n\
+         {start_and_sweep}\
+         // the centre, moved across the plane by the free centre_u, centre_v\n\
+         let c = [{cx} + centre_u * e1[0] + centre_v * e2[0], {cy} + centre_u * e1[1] + centre_v * e2[1], {cz} + centre_u * e1[2] + centre_v * e2[2]];\n\
          let r0 = {r0};\n\
          let r1 = {r1};\n\
-         let theta0 = {theta0};\n\
-         let sweep = {sweep};\n\
          let r = {rot};\n\
          let n = {n};\n\
          let duration = {duration};\n\
@@ -341,8 +388,6 @@ pub(super) fn fit(demos: &[DemoPath<'_>]) -> Option<FamilyFit> {
         e2 = v(&first.e2),
         r0 = r0.expr(),
         r1 = r1.expr(),
-        theta0 = num(theta0),
-        sweep = num(sweep),
         rot = rotation_expr(&r),
         n = sample_count(longest),
         duration = num(duration),
@@ -360,7 +405,7 @@ pub(super) fn fit(demos: &[DemoPath<'_>]) -> Option<FamilyFit> {
         rms_m,
         source,
         semantic: format!(
-            "move the {} in a spiral of {:.1} turns out to a radius of {:.0} mm over the {}",
+            "move the {} in a spiral of {:.1} turns{sweep_range} out to a radius of {:.0} mm over the {}",
             demos[0].slave.name,
             sweep.abs() / (2.0 * std::f64::consts::PI),
             first.r1 * 1e3,
@@ -426,6 +471,15 @@ mod tests {
         master: &fmimic_shared::model::ObjectProperties,
         slave: &fmimic_shared::model::ObjectProperties,
     ) -> Vec<Point3<f64>> {
+        run_with(source, master, slave, Default::default())
+    }
+
+    fn run_with(
+        source: &str,
+        master: &fmimic_shared::model::ObjectProperties,
+        slave: &fmimic_shared::model::ObjectProperties,
+        params: std::collections::BTreeMap<String, f64>,
+    ) -> Vec<Point3<f64>> {
         use fmimic_shared::model::{ProgramLanguage, SkillProgram};
         use fmimic_shared::program::{ProgramInputs, ProgramLimits, run_program};
         let program = SkillProgram {
@@ -438,7 +492,7 @@ mod tests {
             slave: slave.clone(),
             master_keypoint: Isometry3::identity(),
             slave_keypoint: Isometry3::identity(),
-            params: Default::default(),
+            params,
         };
         run_program(&program, &inputs, &ProgramLimits::default())
             .unwrap()
@@ -484,11 +538,39 @@ mod tests {
             })
             .collect();
         let five_fit = fit(&demos).expect("a spiral of five demos");
-        let got = run(&five_fit.source, &master, &slave);
+        // Each demo reproduced with its own start and sweep, which stay free in the program.
+        assert!(five_fit.rms_m < 0.002, "{}", five_fit.rms_m);
+        let free = free_parameter::declared(&five_fit.source);
+        let names: Vec<&str> = free.iter().map(|(n, _, _)| n.as_str()).collect();
+        assert_eq!(
+            names,
+            ["theta0", "sweep", "centre_u", "centre_v"],
+            "{}",
+            five_fit.source
+        );
+        let turns = |s: f64| s / (2.0 * std::f64::consts::PI);
+        let (lo, hi) = (turns(free[1].1), turns(free[1].2));
+        assert!(
+            (lo - 3.5).abs() < 0.5 && (hi - 5.0).abs() < 0.5,
+            "{lo} {hi}"
+        );
+        // As the learner checks it: each demo with its best start and sweep in their ranges.
         for d in &demos {
-            let e = path_distance(&got, &d.positions());
-            assert!(e < 0.005, "{e}");
+            let mut best = f64::INFINITY;
+            for i in 0..=24 {
+                for j in 0..=12 {
+                    let at = |(_, lo, hi): &(String, f64, f64), s: f64| lo + (hi - lo) * s;
+                    let params = [
+                        ("theta0".to_owned(), at(&free[0], f64::from(i) / 24.0)),
+                        ("sweep".to_owned(), at(&free[1], f64::from(j) / 12.0)),
+                    ];
+                    let got = run_with(&five_fit.source, &master, &slave, params.into());
+                    best = best.min(path_distance(&got, &d.positions()));
+                }
+            }
+            assert!(best < 0.003, "{best}");
         }
+        let got = run(&five_fit.source, &master, &slave);
         // It reaches the demos' outer radius.
         let reach = got
             .iter()
