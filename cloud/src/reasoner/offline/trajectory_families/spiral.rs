@@ -47,6 +47,15 @@ impl SpiralFit {
     }
 }
 
+/// The smallest and the largest of `values`.
+fn bounds(values: impl IntoIterator<Item = f64>) -> (f64, f64) {
+    values
+        .into_iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), v| {
+            (l.min(v), h.max(v))
+        })
+}
+
 /// The longest run of consecutive points within `PLATEAU_BAND_M` of the deepest z.
 fn contact_plateau(points: &[Point3<f64>]) -> Option<(usize, usize)> {
     let deepest = points.iter().map(|p| p.z).max_by(f64::total_cmp)?;
@@ -252,19 +261,6 @@ pub(super) fn fit(demos: &[DemoPath<'_>]) -> Option<FamilyFit> {
         }
         (pts, length)
     };
-    let rms_of = |theta0: f64, sweep: f64, samples: usize| {
-        let sq: f64 = demos
-            .iter()
-            .map(|d| {
-                path_distance(
-                    &path_on(d, theta0, sweep, [0.0; 2], samples).0,
-                    &d.positions(),
-                )
-                .powi(2)
-            })
-            .sum();
-        (sq / k).sqrt()
-    };
     // The start angle and the number of turns are no property of the objects: the demos start
     // anywhere and turn 3½ or 5 times. With one demo they are its own; with several, the
     // demos' mean, and both stay free (below).
@@ -285,14 +281,10 @@ pub(super) fn fit(demos: &[DemoPath<'_>]) -> Option<FamilyFit> {
             [off.dot(&first.e1), off.dot(&first.e2)]
         })
         .collect();
-    let range = |k: usize| {
-        shifts
-            .iter()
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), s| {
-                (l.min(s[k]), h.max(s[k]))
-            })
-    };
-    let rms_m = if free {
+    let range = |k: usize| bounds(shifts.iter().map(|s| s[k]));
+    // Each demo against the spiral with its own start, sweep and centre: with one demo these
+    // are the program's, with several they are its free parameters.
+    let rms_m = {
         let sq: f64 = demos
             .iter()
             .zip(&fits)
@@ -303,15 +295,9 @@ pub(super) fn fit(demos: &[DemoPath<'_>]) -> Option<FamilyFit> {
             })
             .sum();
         (sq / k).sqrt()
-    } else {
-        rms_of(theta0, sweep, 200)
     };
     let (start_and_sweep, sweep_range) = if free {
-        let (lo, hi) = sweeps
-            .iter()
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &s| {
-                (l.min(s), h.max(s))
-            });
+        let (lo, hi) = bounds(sweeps.iter().copied());
         let pi = std::f64::consts::PI;
         (
             format!(
