@@ -17,7 +17,9 @@ use crate::robot::Observation;
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PoseFilterParams {
-    /// Observations averaged per estimate (1: no filtering).
+    /// Observations averaged per estimate (1: no filtering). 48 brings the sim bridge's
+    /// σ 5 mm to about 0.7 mm a axis: a tool skimming 2 mm over a surface (a brush on a pie)
+    /// needs that; with 12 (1.4 mm) its head caught the surface on 6 of 20 seeds.
     pub observations: usize,
     /// Samples farther than this from the per-axis median position are left out (m).
     pub gate_m: f64,
@@ -26,7 +28,7 @@ pub struct PoseFilterParams {
 impl Default for PoseFilterParams {
     fn default() -> Self {
         Self {
-            observations: 12,
+            observations: 48,
             gate_m: 0.03,
         }
     }
