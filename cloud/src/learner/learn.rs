@@ -31,6 +31,7 @@ use super::manipulation_constraints::{
 use super::object_properties::{gripper_properties, properties};
 use super::object_symmetry::{common_symmetry, model_flip, model_symmetry};
 use super::reach::{ReachParams, with_reach_segment};
+use super::symmetric_turn::{align_to_first, turns_about_z};
 use crate::grounding::ObjectModel;
 use crate::reasoner::offline::{mentions, release_gap_frames};
 
@@ -408,15 +409,27 @@ fn learn_prepared(
                     &model(&segment.slave)?.points_in_object.points,
                     ex,
                 )?;
+                let mut interactions = Vec::new();
+                for (_, view) in &views {
+                    interactions.push(manipulation_waypoints(
+                        view,
+                        &master_keypoint,
+                        &slave_keypoint,
+                        ex,
+                    )?);
+                }
+                // The uniform ℱ of the first demo, turned about the axis of a symmetric master
+                // or slave onto where each demo's motion went (`symmetric_turn`).
+                let about_z = |name: &str| symmetric.get(name).is_some_and(turns_about_z);
+                let interactions = align_to_first(
+                    interactions,
+                    about_z(&segment.master),
+                    about_z(&segment.slave),
+                );
                 let mut demos_m = Vec::new();
-                for (d, view) in &views {
+                for ((d, _), interaction) in views.iter().zip(interactions) {
                     demos_m.push(ManipulationDemo {
-                        interaction: manipulation_waypoints(
-                            view,
-                            &master_keypoint,
-                            &slave_keypoint,
-                            ex,
-                        )?,
+                        interaction,
                         master: objects.get(*d, &segment.master, first.hand)?,
                         slave: objects.get(*d, &segment.slave, first.hand)?,
                     });

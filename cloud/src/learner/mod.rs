@@ -15,6 +15,7 @@ pub mod manipulation_constraints;
 pub mod object_properties;
 pub mod object_symmetry;
 pub mod reach;
+pub mod symmetric_turn;
 
 pub use error::LearnError;
 pub use grasp_constraints::grasp_region;

@@ -19,20 +19,21 @@ struct ArcFit {
     angle: f64,
 }
 
-fn fit_demo(d: &DemoPath<'_>) -> Option<ArcFit> {
-    let poses: Vec<Isometry3<f64>> = d
-        .waypoints
+pub(super) fn poses_of(d: &DemoPath<'_>) -> Vec<Isometry3<f64>> {
+    d.waypoints
         .iter()
         .map(|w| w.master_keypoint_from_slave_keypoint)
-        .collect();
-    let start = poses[0];
-    let total = poses[poses.len() - 1].rotation * start.rotation.inverse();
-    let (axis, angle) = total.axis_angle()?;
-    if angle < MIN_TURN_RAD {
-        return None;
-    }
-    let axis = axis.into_inner();
-    // Rows: (I − R_i) c = p_i − R_i p_0 for every pose, plus a · c = a · p_0.
+        .collect()
+}
+
+/// The centre c of the turn of `poses` about `axis` from `start`: least squares of
+/// `(I − R_i) c = p_i − R_i p_0` for every pose, plus `a · c = a · p_0` (c in the plane
+/// through p_0 normal to a).
+pub(super) fn centre_of(
+    poses: &[Isometry3<f64>],
+    start: &Isometry3<f64>,
+    axis: &Vector3<f64>,
+) -> Option<Point3<f64>> {
     let n = poses.len();
     let mut a = DMatrix::zeros(3 * n + 1, 3);
     let mut b = DVector::zeros(3 * n + 1);
@@ -53,9 +54,21 @@ fn fit_demo(d: &DemoPath<'_>) -> Option<ArcFit> {
     }
     b[3 * n] = axis.dot(&p0);
     let c = a.svd(true, true).solve(&b, 1e-12).ok()?;
+    Some(Point3::new(c[0], c[1], c[2]))
+}
+
+fn fit_demo(d: &DemoPath<'_>) -> Option<ArcFit> {
+    let poses = poses_of(d);
+    let start = poses[0];
+    let total = poses[poses.len() - 1].rotation * start.rotation.inverse();
+    let (axis, angle) = total.axis_angle()?;
+    if angle < MIN_TURN_RAD {
+        return None;
+    }
+    let axis = axis.into_inner();
     Some(ArcFit {
         axis,
-        centre: Point3::new(c[0], c[1], c[2]),
+        centre: centre_of(&poses, &start, &axis)?,
         start,
         angle,
     })

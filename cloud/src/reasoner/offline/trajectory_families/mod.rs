@@ -3,7 +3,8 @@
 //! frame) with a few parameters, expresses the parameters as functions of the object
 //! properties P_o where the demos show that they scale, and writes the skill program (f_p: the
 //! parameter expressions, f_s: the waypoint generator). Model selection takes the simplest
-//! family that fits every demo within tolerance: line, rotation about an axis, spiral, the
+//! family that fits every demo within tolerance: line, rotation about an axis, a turn about
+//! an axis and back, spiral, the
 //! demonstrated path scaled to the master's bounding box (always fits one demo), then a carry
 //! with a free spot to put the object down (demos that each put it somewhere else).
 
@@ -15,6 +16,7 @@ mod line;
 mod param_model;
 mod path;
 mod spiral;
+mod turn_and_back;
 
 use nalgebra::{Isometry3, Point3, UnitQuaternion, Vector3};
 
@@ -70,6 +72,7 @@ pub fn fit_all(demos: &[DemoPath<'_>], master_keypoint: &Isometry3<f64>) -> Vec<
     [
         line::fit(demos),
         arc::fit(demos),
+        turn_and_back::fit(demos),
         spiral::fit(demos),
         path::fit(demos, master_keypoint),
         carry::fit(demos),
