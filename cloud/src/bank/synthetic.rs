@@ -219,6 +219,7 @@ pub fn generate(seed: u64, index: u64) -> SyntheticSkill {
         program_error: None,
         open_width_m: None,
         symmetries: Default::default(),
+        gathered: Vec::new(),
     };
     SyntheticSkill {
         skill_id: format!("synth-{seed}-{index}"),

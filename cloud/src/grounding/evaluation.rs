@@ -143,6 +143,7 @@ pub fn true_contacts(path: &Path, demonstrator: &str) -> Result<Vec<ContactInter
                     begin_frame: begin,
                     end_frame: frame,
                     hand_path_m: f64::NAN,
+                    gathered: Vec::new(),
                 });
             }
             other => return Err(bad(format!("unknown contact event {other:?}"))),
@@ -187,6 +188,7 @@ pub fn true_segments(
             master: s.master,
             slave: s.slave,
             text: s.text,
+            gathered: kept[s.contact].gathered.clone(),
         })
         .collect()
 }

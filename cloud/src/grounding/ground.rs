@@ -394,6 +394,7 @@ pub fn ground(
             gripper_in_camera: slice(Some(&gripper_track), l.begin_frame, l.end_frame),
             master_in_camera: slice(object_tracks.get(&l.master), l.begin_frame, l.end_frame),
             slave_in_camera: slice(object_tracks.get(&l.slave), l.begin_frame, l.end_frame),
+            gathered: l.gathered.clone(),
         })
         .collect();
     let to_track = |name: &str, track: &BTreeMap<u64, TimedPose>| EntityTrack {

@@ -17,6 +17,8 @@ pub struct SubtaskLabel {
     pub master: String,
     pub slave: String,
     pub text: String,
+    /// The interval's gathered objects (a tool sweep's, see video parsing); else empty.
+    pub gathered: Vec<String>,
 }
 
 /// The request the reasoner sees for these intervals.
@@ -73,6 +75,7 @@ pub fn recognize_subtasks(
                 master: s.master,
                 slave: s.slave,
                 text: s.text,
+                gathered: c.gathered.clone(),
             }
         })
         .collect();

@@ -40,6 +40,22 @@
 //! where it moves away again. Objects not seen when the hold begins (contents hidden inside
 //! the held object) are no candidates. These intervals pass the γ filter like the others.
 //!
+//! **Tool sweeps.** A held tool may push several small objects at once towards a region (a
+//! brush sweeping crumbs onto a dustpan mark, a spatula pushing pieces into a pan): each small
+//! object touches the tool for a while, so the ε markers give one interval per object, yet the
+//! hand does one thing — a stroke of the tool into the region. Within a hold of a tool, its
+//! kept contacts with other objects are chained into strokes (a contact that begins at most
+//! `sweep_join_s` after the stroke so far ends belongs to it). A partner is *moved* by a contact
+//! when its cloud's centroid, last seen at or before t_b and first seen at or after t_e, moved
+//! more than ε; the others stay put. When the tool moved at least two distinct objects in the
+//! hold and touched one that stays put, that one is the region the objects are pushed to (the
+//! one touched longest over the hold; the latest of a tie): each stroke that moved an object
+//! becomes one interval of the tool with the region, from the stroke's first t_b to its last
+//! t_e, in place of its per-object intervals. Subtask recognition then reads it as a
+//! manipulation whose O_m is the region and whose O_s the tool (the paper's roles of a tool
+//! acting towards a target), and the small objects become no subtasks of their own. These
+//! intervals pass the γ filter like the others.
+//!
 //! Pairs: the hand against every object, and every two objects. The table and the background
 //! are ignored by default (everything rests on the table). Object–object contact present from
 //! the first frame is scene layout, not an interaction (objects resting on or in each other,
@@ -89,6 +105,9 @@ pub struct VideoParsingParams {
     /// ε_a of the approach markers in extents of the held object (see the module docs);
     /// `None` finds none.
     pub approach_extents: Option<f64>,
+    /// Tool sweeps (see the module docs): a tool's contact that begins at most this long after
+    /// the stroke so far ends, seconds, belongs to the same stroke; `None` finds no sweeps.
+    pub sweep_join_s: Option<f64>,
 }
 
 impl Default for VideoParsingParams {
@@ -104,6 +123,7 @@ impl Default for VideoParsingParams {
             sampling_width_px: 320,
             grip_tolerance_m: Some(0.002),
             approach_extents: Some(1.0),
+            sweep_join_s: Some(0.3),
         }
     }
 }
@@ -125,6 +145,8 @@ pub struct ContactInterval {
     pub end_frame: u64,
     /// Path length of the hand from `begin_frame` to `end_frame`, metres.
     pub hand_path_m: f64,
+    /// A tool sweep's small objects (see the module docs), sorted; empty for other intervals.
+    pub gathered: Vec<String>,
 }
 
 #[derive(Debug, Error)]
@@ -295,6 +317,83 @@ pub fn path_length(positions: &[Option<Point3<f64>>], from: usize, to: usize) ->
     length
 }
 
+/// A kept contact of a held tool with another object in one hold: the partner (an entity
+/// index), its markers `[t_b, t_e]` (sequence indices) and whether it moved the partner.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ToolContact {
+    pub partner: usize,
+    pub t_b: usize,
+    pub t_e: usize,
+    pub moved: bool,
+}
+
+/// The sweeps of one hold (see the module docs): `None` unless the tool moved at least two
+/// distinct objects and touched one that stays put; else the region and, per stroke that moved
+/// an object, its span `[t_b, t_e]` and the indices into `contacts` it replaces. `join` is the
+/// longest gap (in sequence indices) between a stroke's end and a contact that continues it.
+pub fn tool_sweeps(contacts: &[ToolContact], join: usize) -> Option<(usize, Vec<Sweep>)> {
+    let mut moved: Vec<usize> = contacts
+        .iter()
+        .filter(|c| c.moved)
+        .map(|c| c.partner)
+        .collect();
+    moved.sort_unstable();
+    moved.dedup();
+    if moved.len() < 2 {
+        return None;
+    }
+    // The region: touched and never moved, the longest in contact (the latest of a tie).
+    let mut touched: BTreeMap<usize, (usize, usize)> = BTreeMap::new();
+    for c in contacts.iter().filter(|c| !moved.contains(&c.partner)) {
+        let e = touched.entry(c.partner).or_default();
+        e.0 += c.t_e - c.t_b;
+        e.1 = e.1.max(c.t_e);
+    }
+    let region = touched
+        .into_iter()
+        .max_by_key(|&(_, (frames, last))| (frames, last))
+        .map(|(partner, _)| partner)?;
+    let mut order: Vec<usize> = (0..contacts.len()).collect();
+    order.sort_by_key(|&i| (contacts[i].t_b, contacts[i].t_e));
+    let mut strokes: Vec<Sweep> = Vec::new();
+    for i in order {
+        let c = contacts[i];
+        match strokes.last_mut() {
+            Some(s) if c.t_b <= s.t_e + join => {
+                s.t_e = s.t_e.max(c.t_e);
+                s.contacts.push(i);
+            }
+            _ => strokes.push(Sweep {
+                t_b: c.t_b,
+                t_e: c.t_e,
+                contacts: vec![i],
+            }),
+        }
+    }
+    strokes.retain(|s| s.contacts.iter().any(|&i| contacts[i].moved));
+    Some((region, strokes))
+}
+
+/// One stroke of a tool sweep: its span (sequence indices) and the contacts it replaces.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Sweep {
+    pub t_b: usize,
+    pub t_e: usize,
+    pub contacts: Vec<usize>,
+}
+
+/// How far an entity's centroid moved over `[t_b, t_e]`: from the last position known at or
+/// before t_b to the first known at or after t_e (`None` when either is unknown).
+pub fn displacement(positions: &[Option<Point3<f64>>], t_b: usize, t_e: usize) -> Option<f64> {
+    let before = positions
+        .get(..=t_b.min(positions.len().checked_sub(1)?))?
+        .iter()
+        .rev()
+        .find_map(|p| *p)?;
+    let after = positions.get(t_e..)?.iter().find_map(|p| *p)?;
+    Some((after - before).norm())
+}
+
 /// `dist()`: the minimum point-to-point distance between two clouds, `+∞` if either is empty.
 pub fn cloud_distance(tree_a: Option<&KdTree3>, points_b: &[Point3<f64>]) -> f64 {
     let Some(tree) = tree_a else {
@@ -331,6 +430,10 @@ pub struct VideoParser {
     openings: Vec<Option<f64>>,
     /// Per entity: the largest bounding-box diagonal of its cloud so far (m).
     extents_m: Vec<f64>,
+    /// Per entity, per frame: its cloud's centroid (world frame when the camera pose is known).
+    centroids: Vec<Vec<Option<Point3<f64>>>>,
+    /// Log time of each frame, nanoseconds.
+    times_ns: Vec<u64>,
 }
 
 impl VideoParser {
@@ -357,6 +460,15 @@ impl VideoParser {
                 name: "gamma_m",
                 value: params.gamma_m,
                 expected: "a finite, non-negative length in metres",
+            });
+        }
+        if let Some(join) = params.sweep_join_s
+            && !(join.is_finite() && join >= 0.0)
+        {
+            return Err(VideoParsingError::InvalidParameter {
+                name: "sweep_join_s",
+                value: join,
+                expected: "a finite, non-negative time in seconds",
             });
         }
         let hands: Vec<(u16, String)> = mask_labels
@@ -403,6 +515,8 @@ impl VideoParser {
             hand_positions: Vec::new(),
             openings: Vec::new(),
             extents_m: vec![0.0; entities.len()],
+            centroids: vec![Vec::new(); entities.len()],
+            times_ns: Vec::new(),
             entities,
         })
     }
@@ -499,6 +613,13 @@ impl VideoParser {
             None => p,
         });
         self.hand_positions.push(hand);
+        for (track, cloud) in self.centroids.iter_mut().zip(&clouds) {
+            track.push(cloud.centroid().map(|p| match &frame.world_from_camera {
+                Some(world_from_camera) => world_from_camera * p,
+                None => p,
+            }));
+        }
+        self.times_ns.push(frame.log_time_ns);
         let opening = frame.gripper_width_m.or_else(|| {
             let keypoints = frame.hand_keypoints_in_camera.as_ref()?;
             Some((keypoints.get(4)? - keypoints.get(8)?).norm())
@@ -506,6 +627,20 @@ impl VideoParser {
         self.openings.push(opening.filter(|w| w.is_finite()));
         self.frame_indices.push(frame.index);
         Ok(())
+    }
+
+    /// How many frame periods (the recording's mean) fit in `seconds`, rounded up; 0 for a
+    /// recording of one frame or without times.
+    fn frames_within(&self, seconds: f64) -> usize {
+        let (Some(first), Some(last)) = (self.times_ns.first(), self.times_ns.last()) else {
+            return 0;
+        };
+        let n = self.times_ns.len();
+        if n < 2 || last <= first {
+            return 0;
+        }
+        let period_s = (last - first) as f64 * 1e-9 / (n - 1) as f64;
+        (seconds / period_s).ceil().max(0.0) as usize
     }
 
     /// The kept contact intervals, sorted by begin frame (then end, then names).
@@ -516,14 +651,16 @@ impl VideoParser {
         let mut intervals = Vec::new();
         // Holds: (held entity, t_b, t_e) of the kept hand–object intervals, sequence indices.
         let mut holds: Vec<(usize, usize, usize)> = Vec::new();
-        // Kept object–object contacts: (a, b, t_b, t_e).
+        // Kept object–object contacts: (a, b, t_b, t_e), and the index of each's interval.
         let mut contacts: Vec<(usize, usize, usize, usize)> = Vec::new();
+        let mut contact_intervals: Vec<usize> = Vec::new();
         let interval = |pair: &Pair, t_b: usize, t_e: usize, hand_path_m: f64| ContactInterval {
             a: self.entities[pair.a].1.clone(),
             b: self.entities[pair.b].1.clone(),
             begin_frame: self.frame_indices[t_b],
             end_frame: self.frame_indices[t_e],
             hand_path_m,
+            gathered: Vec::new(),
         };
         for pair in &self.pairs {
             let mut markers = contact_markers(&pair.distances_m, self.params.epsilon_m);
@@ -551,6 +688,7 @@ impl VideoParser {
                     holds.push((pair.a.max(pair.b), t_b, t_e));
                 } else {
                     contacts.push((pair.a, pair.b, t_b, t_e));
+                    contact_intervals.push(intervals.len());
                 }
                 intervals.push(interval(pair, t_b, t_e, hand_path_m));
             }
@@ -598,6 +736,75 @@ impl VideoParser {
                     }
                 }
             }
+        }
+        if let Some(join_s) = self.params.sweep_join_s {
+            let join = self.frames_within(join_s);
+            let mut replaced = vec![false; intervals.len()];
+            let mut sweeps = Vec::new();
+            for &(held, h_b, h_e) in &holds {
+                // The tool's kept contacts in this hold, by index into `contacts`.
+                let of_hold: Vec<usize> = (0..contacts.len())
+                    .filter(|&k| {
+                        let (a, b, t_b, t_e) = contacts[k];
+                        (a == held || b == held) && t_b <= h_e && t_e >= h_b
+                    })
+                    .collect();
+                let tool_contacts: Vec<ToolContact> = of_hold
+                    .iter()
+                    .map(|&k| {
+                        let (a, b, t_b, t_e) = contacts[k];
+                        let partner = if a == held { b } else { a };
+                        let moved = displacement(&self.centroids[partner], t_b, t_e)
+                            .is_some_and(|d| d > self.params.epsilon_m);
+                        ToolContact {
+                            partner,
+                            t_b,
+                            t_e,
+                            moved,
+                        }
+                    })
+                    .collect();
+                let Some((region, strokes)) = tool_sweeps(&tool_contacts, join) else {
+                    continue;
+                };
+                // Every object the tool pushed in this hold (touched, not the region).
+                let mut gathered: Vec<String> = tool_contacts
+                    .iter()
+                    .filter(|c| c.partner != region)
+                    .map(|c| self.entities[c.partner].1.clone())
+                    .collect();
+                gathered.sort();
+                gathered.dedup();
+                let (a, b) = if self.entities[held].1 <= self.entities[region].1 {
+                    (held, region)
+                } else {
+                    (region, held)
+                };
+                for stroke in strokes {
+                    let hand_path_m = path_length(&self.hand_positions, stroke.t_b, stroke.t_e);
+                    if hand_path_m < self.params.gamma_m {
+                        continue;
+                    }
+                    for i in &stroke.contacts {
+                        replaced[contact_intervals[of_hold[*i]]] = true;
+                    }
+                    sweeps.push(ContactInterval {
+                        a: self.entities[a].1.clone(),
+                        b: self.entities[b].1.clone(),
+                        begin_frame: self.frame_indices[stroke.t_b],
+                        end_frame: self.frame_indices[stroke.t_e],
+                        hand_path_m,
+                        gathered: gathered.clone(),
+                    });
+                }
+            }
+            let mut kept: Vec<ContactInterval> = intervals
+                .into_iter()
+                .zip(replaced)
+                .filter_map(|(c, r)| (!r).then_some(c))
+                .collect();
+            kept.extend(sweeps);
+            intervals = kept;
         }
         intervals.sort_by(|x, y| {
             (x.begin_frame, x.end_frame, &x.a, &x.b).cmp(&(y.begin_frame, y.end_frame, &y.a, &y.b))
@@ -714,6 +921,66 @@ mod tests {
         let mut gaps = openings.clone();
         gaps[6] = None;
         assert_eq!(grip_markers(&gaps, 2, 12, tol), (7, 12));
+    }
+
+    #[test]
+    fn a_tools_contacts_with_pushed_objects_are_read_as_strokes_into_the_region() {
+        let c = |partner, t_b, t_e, moved| ToolContact {
+            partner,
+            t_b,
+            t_e,
+            moved,
+        };
+        // Entity 1 is the region (touched, never moved), 3–6 small objects; two strokes,
+        // frames 49–61 and 79–89, the second 18 frames after the first (join: 3 frames).
+        let contacts = [
+            c(1, 54, 61, false),
+            c(1, 83, 89, false),
+            c(3, 79, 89, true),
+            c(4, 49, 54, false),
+            c(5, 49, 60, true),
+            c(6, 52, 56, false),
+        ];
+        let (region, strokes) = tool_sweeps(&contacts, 3).unwrap();
+        assert_eq!(region, 1);
+        let spans: Vec<(usize, usize)> = strokes.iter().map(|s| (s.t_b, s.t_e)).collect();
+        assert_eq!(spans, vec![(49, 61), (79, 89)]);
+        // Each stroke replaces all of its contacts, the region's included.
+        let mut first = strokes[0].contacts.clone();
+        first.sort_unstable();
+        assert_eq!(first, vec![0, 3, 4, 5]);
+        let mut second = strokes[1].contacts.clone();
+        second.sort_unstable();
+        assert_eq!(second, vec![1, 2]);
+        // One object moved is no sweep (a tool put on one thing, brushing one pan).
+        assert!(tool_sweeps(&[c(1, 10, 20, false), c(3, 12, 18, true)], 3).is_none());
+        // Objects moved but nothing that stays put: no region, no sweep.
+        assert!(tool_sweeps(&[c(3, 10, 20, true), c(4, 12, 18, true)], 3).is_none());
+        // A stroke that moved nothing keeps its contacts.
+        let (_, strokes) = tool_sweeps(
+            &[
+                c(1, 5, 8, false),
+                c(3, 20, 30, true),
+                c(4, 22, 31, true),
+                c(1, 28, 32, false),
+            ],
+            3,
+        )
+        .unwrap();
+        assert_eq!(strokes.len(), 1);
+        assert_eq!((strokes[0].t_b, strokes[0].t_e), (20, 32));
+    }
+
+    #[test]
+    fn displacement_from_the_last_seen_before_to_the_first_seen_after() {
+        let p = |x: f64| Some(Point3::new(x, 0.0, 0.0));
+        let track = [p(0.0), p(0.01), None, None, p(0.05), p(0.06)];
+        // Hidden over [2, 3]: from frame 1 to frame 4.
+        assert_relative_eq!(displacement(&track, 2, 3).unwrap(), 0.04, epsilon = 1e-12);
+        assert_relative_eq!(displacement(&track, 0, 5).unwrap(), 0.06, epsilon = 1e-12);
+        assert!(displacement(&[None, p(0.0)], 0, 1).is_none());
+        assert!(displacement(&track, 0, 9).is_none());
+        assert!(displacement(&[], 0, 0).is_none());
     }
 
     #[test]
@@ -1070,6 +1337,7 @@ mod tests {
             begin_frame,
             end_frame: begin_frame + 10,
             hand_path_m: 0.2,
+            gathered: Vec::new(),
         };
         let kept = without_joint_contacts(
             vec![

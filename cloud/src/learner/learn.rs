@@ -340,6 +340,7 @@ fn learn_prepared(
                             grasp_opening_m(&m.points_in_object.points, &g.object_from_gripper)
                         }),
                     symmetries: symmetries_of(&[&segment.master]),
+                    gathered: vec![],
                 };
                 skills.push(LearnedSkill {
                     skill_id: id(&segment.text, skills.len()),
@@ -389,6 +390,7 @@ fn learn_prepared(
                     releases(first.demo, segment.end_frame),
                     objects.meshes_of(&[&held[0].master]),
                     symmetries_of(&[&segment.master]),
+                    vec![],
                 )?);
             }
             Phase::Manipulation => {
@@ -432,6 +434,13 @@ fn learn_prepared(
                     .max()
                     .unwrap_or(segment.end_frame);
                 let meshes = objects.meshes_of(&[&demos_m[0].master, &demos_m[0].slave]);
+                // A sweep's goal: every small object the demos' strokes gathered.
+                let mut gathered: Vec<String> = views
+                    .iter()
+                    .flat_map(|(_, v)| v.segment.gathered.iter().cloned())
+                    .collect();
+                gathered.sort();
+                gathered.dedup();
                 skills.push(manipulation_skill(
                     id(&segment.text, skills.len()),
                     &segment.text,
@@ -443,6 +452,7 @@ fn learn_prepared(
                     releases(first.demo, grasp_end),
                     meshes,
                     symmetries_of(&[&segment.master, &segment.slave]),
+                    gathered,
                 )?);
             }
         }
@@ -489,6 +499,7 @@ fn manipulation_skill(
     release_after: bool,
     meshes: Vec<ObjectMesh>,
     symmetries: BTreeMap<String, Symmetry>,
+    gathered: Vec<String>,
 ) -> Result<LearnedSkill, LearnError> {
     let mut learned = learn_manipulation_constraints(text, demos, reasoner, &params.program)?;
     let reproduction_errors_m = std::mem::take(&mut learned.reproduction_errors_m);
@@ -523,6 +534,7 @@ fn manipulation_skill(
         program_error: learned.program_error,
         open_width_m: None,
         symmetries,
+        gathered,
     };
     Ok(LearnedSkill {
         skill_id,

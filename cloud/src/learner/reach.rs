@@ -108,6 +108,7 @@ fn reach_segment(demo: &GroundedDemo, hand: &str, params: &ReachParams) -> Optio
         gripper_in_camera: slice(poses, &track.frames),
         master_in_camera,
         slave_in_camera: vec![],
+        gathered: vec![],
     })
 }
 

@@ -167,6 +167,7 @@ mod tests {
             program_error: None,
             open_width_m: None,
             symmetries: Default::default(),
+            gathered: Vec::new(),
         }
     }
 

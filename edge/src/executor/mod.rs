@@ -11,6 +11,7 @@ mod error;
 mod execute;
 mod failure_correction;
 mod feasibility;
+mod gather_check;
 mod grasp_candidates;
 mod high_level_plan;
 mod pose_filter;

@@ -34,6 +34,10 @@ pub struct Segment {
     /// ξ_O of O_m and O_s in the camera frame (empty for the gripper as slave).
     pub master_in_camera: Vec<TimedPose>,
     pub slave_in_camera: Vec<TimedPose>,
+    /// A tool sweep's small objects: those the held tool (O_s) pushed towards the region O_m
+    /// in this hold (video parsing, "Tool sweeps"); empty for every other segment.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub gathered: Vec<String>,
 }
 
 impl Validate for Segment {
@@ -49,6 +53,10 @@ impl Validate for Segment {
         }
         v::each("gripper_in_camera", &self.gripper_in_camera, v::MAX_ITEMS)?;
         v::each("master_in_camera", &self.master_in_camera, v::MAX_ITEMS)?;
-        v::each("slave_in_camera", &self.slave_in_camera, v::MAX_ITEMS)
+        v::each("slave_in_camera", &self.slave_in_camera, v::MAX_ITEMS)?;
+        for name in &self.gathered {
+            v::name("gathered", name)?;
+        }
+        Ok(())
     }
 }

@@ -63,6 +63,11 @@ pub struct SkillContent {
     /// the canonical frame (`canonical_pose`), and so must the perceived poses be.
     #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
     pub symmetries: BTreeMap<String, Symmetry>,
+    /// A sweep's goal: the small objects the tool (O_s) pushes into the region O_m (the
+    /// demos' segments' `gathered`). After the motion the executor checks that they lie in
+    /// O_m's bounding box and corrects the stroke towards one left short (docs/EXECUTOR.md).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub gathered: Vec<String>,
 }
 
 /// Outcome of a simulation validation job attached to a skill version.
@@ -140,6 +145,10 @@ impl Validate for SkillContent {
         }
         if let Some(w) = self.open_width_m {
             v::in_range("open_width_m", w, 0.0, 1.0)?;
+        }
+        v::items("gathered", self.gathered.len(), 1024)?;
+        for name in &self.gathered {
+            v::name("gathered", name)?;
         }
         v::items("symmetries", self.symmetries.len(), 1024)?;
         for name in self.symmetries.keys() {

@@ -151,6 +151,7 @@ fn skill() -> Skill {
         program_error: None,
         open_width_m: None,
         symmetries: Default::default(),
+        gathered: Vec::new(),
     };
     let mut s = Skill::new_candidate("pour_cup_to_bowl".into(), 2, 1_700_000_000_000, content);
     s.validation = Some(ValidationSummary {
