@@ -54,6 +54,7 @@ impl Validate for Segment {
         v::each("gripper_in_camera", &self.gripper_in_camera, v::MAX_ITEMS)?;
         v::each("master_in_camera", &self.master_in_camera, v::MAX_ITEMS)?;
         v::each("slave_in_camera", &self.slave_in_camera, v::MAX_ITEMS)?;
+        v::items("gathered", self.gathered.len(), v::MAX_ITEMS)?;
         for name in &self.gathered {
             v::name("gathered", name)?;
         }
