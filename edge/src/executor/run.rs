@@ -889,20 +889,17 @@ impl Run<'_> {
             self.log
                 .put(Topic::Events, &serde_json::json!({ "failure": &failure }));
             if corrections[i] > self.params.max_corrections && short_of_goal {
-                // The stroke itself ran: what its corrections left short is the task's
-                // outcome to judge, not a failure of the skill.
+                // The stroke itself ran: the subtask is reported failed with what its
+                // corrections left short, and the run goes on (the task's own check judges it).
                 self.log.put(
                     Topic::Events,
                     &serde_json::json!({ "subtask": subtask, "corrections_exhausted": &failure.what }),
                 );
-                self.reports.truncate(i);
-                self.reports.push(SubtaskReport {
-                    subtask_text: subtask.to_owned(),
-                    skill_id: current.0.clone(),
-                    skill_version: retrieved[i].skill.version,
-                    outcome: RunOutcome::Success,
-                    corrections: self.params.max_corrections,
-                });
+                let reason = format!(
+                    "{}; {} corrections left it so",
+                    failure.what, self.params.max_corrections
+                );
+                failed(self, reason, self.params.max_corrections);
                 i += 1;
                 continue;
             }
