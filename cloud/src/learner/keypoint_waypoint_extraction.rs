@@ -20,6 +20,11 @@
 //!
 //! A task's later demos reuse the first demo's manipulation keypoint frames (uniform ℱ, as in
 //! the paper).
+//!
+//! A master the demo leaves where it is (a mark on the table, a plate, a pan) has one pose for
+//! the whole manipulation: when most of its tracked poses over it agree ([`still_pose`]), that
+//! pose is taken for every frame, so that the few a tracker refitted elsewhere (a flat mark half
+//! covered by the tool, refitted turned by a quarter) do not throw the waypoints about.
 
 use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion};
 
@@ -173,6 +178,36 @@ fn frames_between(
         .map(|(f, p)| (*f, p))
 }
 
+/// The share of a master's poses over a manipulation that must lie within `STILL_M` and
+/// `STILL_RAD` of one of them for it to be still.
+const STILL_SHARE: f64 = 0.8;
+const STILL_M: f64 = 0.005;
+const STILL_RAD: f64 = 3.0 * std::f64::consts::PI / 180.0;
+
+/// The pose of an object the frames `begin..=end` of `track` show still: the tracked pose with
+/// the most others within `STILL_M` and `STILL_RAD` of it (the first such, on a tie), when
+/// those are at least `STILL_SHARE` of the poses; `None` when it moves (or is not tracked).
+pub fn still_pose(track: &EntityTrack, begin: u32, end: u32) -> Option<Isometry3<f64>> {
+    let poses: Vec<Isometry3<f64>> = frames_between(track, begin, end)
+        .map(|(_, p)| p.pose)
+        .collect();
+    let near = |a: &Isometry3<f64>, b: &Isometry3<f64>| {
+        (a.translation.vector - b.translation.vector).norm() <= STILL_M
+            && a.rotation.angle_to(&b.rotation) <= STILL_RAD
+    };
+    let (best, count) = poses
+        .iter()
+        .map(|a| (a, poses.iter().filter(|b| near(a, b)).count()))
+        .fold(
+            (None, 0),
+            |(best, n), (a, c)| {
+                if c > n { (Some(a), c) } else { (best, n) }
+            },
+        );
+    best.filter(|_| count as f64 >= STILL_SHARE * poses.len() as f64)
+        .copied()
+}
+
 /// The first frame at or before `end` from which the path of `point(frame)` up to `end` is
 /// at least `length` long (or the earliest frame at or after `floor`).
 fn path_start(frames: &[(u32, Point3<f64>)], end: u32, length: f64) -> u32 {
@@ -290,7 +325,10 @@ pub fn manipulation_keypoints(
 ) -> Result<(Isometry3<f64>, Isometry3<f64>), LearnError> {
     let s = view.segment;
     let tb = s.begin_frame;
-    let camera_from_master = view.pose(&s.master, tb)?.pose;
+    let camera_from_master = match still_pose(view.track(&s.master)?, tb, s.end_frame) {
+        Some(p) => p,
+        None => view.pose(&s.master, tb)?.pose,
+    };
     let camera_from_slave = view.pose(&s.slave, tb)?.pose;
     let master_at_tb: Vec<Point3<f64>> = master_points
         .iter()
@@ -393,18 +431,24 @@ pub fn manipulation_waypoints(
         })
         .collect();
     let start = path_start(&path, s.begin_frame, params.approach_path_m);
+    let still = still_pose(master, s.begin_frame, s.end_frame);
     let mut poses = Vec::new();
     for (f, p) in frames_between(slave, start, s.end_frame) {
-        let camera_from_master = master
-            .at(f)
-            .or_else(|| master.at_or_before(f).map(|(_, p)| p))
-            .ok_or_else(|| LearnError::MissingTrack {
-                demo: view.demo_index,
-                segment: s.index,
-                entity: s.master.clone(),
-                frame: f,
-            })?
-            .pose;
+        let camera_from_master = match &still {
+            Some(pose) => *pose,
+            None => {
+                master
+                    .at(f)
+                    .or_else(|| master.at_or_before(f).map(|(_, p)| p))
+                    .ok_or_else(|| LearnError::MissingTrack {
+                        demo: view.demo_index,
+                        segment: s.index,
+                        entity: s.master.clone(),
+                        frame: f,
+                    })?
+                    .pose
+            }
+        };
         poses.push(TimedPose {
             t_s: p.t_s,
             pose: (camera_from_master * master_keypoint).inverse() * p.pose * slave_keypoint,
@@ -418,4 +462,49 @@ pub fn manipulation_waypoints(
         slave_keypoint: *slave_keypoint,
         waypoints: compress(&poses, params)?,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn track(poses: &[Isometry3<f64>]) -> EntityTrack {
+        EntityTrack {
+            name: "mark".into(),
+            frames: (0..poses.len() as u32).collect(),
+            poses_in_camera: poses
+                .iter()
+                .enumerate()
+                .map(|(i, p)| TimedPose {
+                    t_s: i as f64 * 0.1,
+                    pose: *p,
+                })
+                .collect(),
+        }
+    }
+
+    #[test]
+    fn a_still_master_keeps_its_pose_through_a_few_refitted_frames_and_a_moving_one_has_none() {
+        let at = Isometry3::translation(0.1, 0.0, 0.7);
+        let turned = Isometry3::from_parts(
+            Translation3::new(0.15, 0.04, 0.7),
+            UnitQuaternion::from_euler_angles(0.0, 0.0, 1.4),
+        );
+        // Twelve frames, two of them refitted a quarter turn off, the rest within 1.1 mm.
+        let mut poses: Vec<Isometry3<f64>> = (0..12)
+            .map(|i| Isometry3::translation(0.1 + 1e-4 * f64::from(i), 0.0, 0.7))
+            .collect();
+        poses[4] = turned;
+        poses[5] = turned;
+        let still = still_pose(&track(&poses), 0, 11).unwrap();
+        assert!((still.translation.vector - at.translation.vector).norm() < 1.2e-3);
+        assert!(still.rotation.angle() < 1e-9);
+        // Only the frames asked for count: over frames 3–6 the turned pair is half.
+        assert!(still_pose(&track(&poses), 3, 6).is_none());
+        // Moved 1 cm a frame: not still.
+        let moving: Vec<Isometry3<f64>> = (0..10)
+            .map(|i| Isometry3::translation(0.1 + 0.01 * f64::from(i), 0.0, 0.7))
+            .collect();
+        assert!(still_pose(&track(&moving), 0, 9).is_none());
+    }
 }

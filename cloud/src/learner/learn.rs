@@ -29,9 +29,9 @@ use super::manipulation_constraints::{
     ManipulationDemo, ProgramCheckParams, learn_manipulation_constraints,
 };
 use super::object_properties::{gripper_properties, properties};
-use super::object_symmetry::{common_symmetry, model_flip, model_symmetry};
+use super::object_symmetry::{common_symmetry, model_flip, model_symmetry, model_yaw_copy};
 use super::reach::{ReachParams, with_reach_segment};
-use super::symmetric_turn::{align_to_first, turns_about_z};
+use super::symmetric_turn::{align_copies, align_to_first, lone_half_turn, turns_about_z};
 use crate::grounding::ObjectModel;
 use crate::reasoner::offline::{mentions, release_gap_frames};
 
@@ -421,12 +421,39 @@ fn learn_prepared(
                     )?);
                 }
                 // The uniform ℱ of the first demo, turned about the axis of a symmetric master
-                // or slave onto where each demo's motion went (`symmetric_turn`).
-                let about_z = |name: &str| symmetric.get(name).is_some_and(turns_about_z);
+                // or slave onto where each demo's motion went (`symmetric_turn`) …
+                let half_turn = |name: &str| symmetric.get(name).and_then(lone_half_turn);
+                let about_z = |name: &str| {
+                    half_turn(name).is_none() && symmetric.get(name).is_some_and(turns_about_z)
+                };
                 let interactions = align_to_first(
                     interactions,
                     about_z(&segment.master),
                     about_z(&segment.slave),
+                );
+                // … or put on the copy of a master or slave that a half turn keeps (its own,
+                // `symmetric_turn::lone_half_turn`, or one about its box's centre the tracker may
+                // have fitted, `object_symmetry::model_yaw_copy`) where the motion says so.
+                let copies = |name: &str| -> Vec<Option<Isometry3<f64>>> {
+                    views
+                        .iter()
+                        .map(|(d, _)| {
+                            if about_z(name) {
+                                return None;
+                            }
+                            half_turn(name).or_else(|| {
+                                demos[*d]
+                                    .models
+                                    .get(name)
+                                    .and_then(|m| model_yaw_copy(&m.points_in_object))
+                            })
+                        })
+                        .collect()
+                };
+                let interactions = align_copies(
+                    interactions,
+                    &copies(&segment.master),
+                    &copies(&segment.slave),
                 );
                 let mut demos_m = Vec::new();
                 for ((d, _), interaction) in views.iter().zip(interactions) {

@@ -219,6 +219,31 @@ pub fn model_flip(model: &PointCloud) -> Option<Isometry3<f64>> {
     })
 }
 
+/// The half-turn about the z axis through the centre of the model's bounding box,
+/// `object_from_copy`, when it keeps the model within `FLIP_AMBIGUITY_M` and the object's own
+/// z axis is not that axis (then [`model_symmetry`] has it): a flat mark on the table whose
+/// origin is off its centre (a dustpan area), a tray. The tracker cannot tell the two fits
+/// apart, so one demo's track may be the other's turned copy.
+pub fn model_yaw_copy(model: &PointCloud) -> Option<Isometry3<f64>> {
+    let points = &model.points;
+    let (lo, hi) = model.bounds()?;
+    let centre = Point3::new((lo.x + hi.x) / 2.0, (lo.y + hi.y) / 2.0, 0.0);
+    if centre.coords.norm() < FLIP_AMBIGUITY_M / 2.0 {
+        return None;
+    }
+    let surface = Surface {
+        tree: KdTree3::new(points).ok()?,
+        points,
+        normals: None,
+    };
+    let half_turn = UnitQuaternion::from_scaled_axis(Vector3::z() * std::f64::consts::PI);
+    maps_onto_model(&surface, points, &centre, &half_turn, FLIP_AMBIGUITY_M).then(|| {
+        Translation3::from(centre.coords)
+            * Isometry3::from_parts(Translation3::identity(), half_turn)
+            * Translation3::from(-centre.coords)
+    })
+}
+
 /// Whether the object's z axis points away from `up` (both in the world frame).
 pub fn upside_down(world_from_object: &Isometry3<f64>, up: &Vector3<f64>) -> bool {
     (world_from_object.rotation * Vector3::z()).dot(up) < 0.0
@@ -313,6 +338,29 @@ mod tests {
                 (i as f64 + 0.5) / n as f64,
             )
         })
+    }
+
+    #[test]
+    fn a_mark_off_its_origin_has_a_turned_copy_and_a_handled_pan_none() {
+        // A flat 8 × 16 cm mark whose centre is 7 cm along x from its origin.
+        let mark: Vec<Point3<f64>> = golden(3000)
+            .map(|(u, v)| Point3::new(0.03 + 0.08 * u, -0.08 + 0.16 * v, 0.001))
+            .collect();
+        let copy = model_yaw_copy(&model(mark)).unwrap();
+        // The copy maps the mark's near edge onto its far edge.
+        let p = copy * Point3::new(0.03, 0.0, 0.001);
+        assert!((p - Point3::new(0.11, 0.0, 0.001)).norm() < 1e-3, "{p}");
+        // The same mark with a 6 cm tab on one end: no copy.
+        let tabbed: Vec<Point3<f64>> = golden(3000)
+            .map(|(u, v)| Point3::new(0.03 + 0.14 * u, -0.08 + 0.16 * v, 0.001))
+            .filter(|p| p.x <= 0.11 || p.y.abs() < 0.01)
+            .collect();
+        assert!(model_yaw_copy(&model(tabbed)).is_none());
+        // Centred on the origin: the model's symmetry has it, no copy.
+        let centred: Vec<Point3<f64>> = golden(3000)
+            .map(|(u, v)| Point3::new(-0.04 + 0.08 * u, -0.08 + 0.16 * v, 0.001))
+            .collect();
+        assert!(model_yaw_copy(&model(centred)).is_none());
     }
 
     #[test]

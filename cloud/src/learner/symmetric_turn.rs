@@ -19,7 +19,7 @@ use fmimic_shared::model::{Symmetry, Waypoint};
 
 use super::constrained_motion::constrained_part;
 use super::keypoint_waypoint_extraction::ManipulationInteraction;
-use crate::reasoner::offline::trajectory_families::path_distance;
+use crate::reasoner::offline::trajectory_families::{mean_rotation, path_distance};
 
 /// The coarse grid of turns (radians between values), then the fine one about its best.
 const COARSE_STEP_RAD: f64 = 10.0 * std::f64::consts::PI / 180.0;
@@ -28,6 +28,8 @@ const FINE_STEP_RAD: f64 = 1.0 * std::f64::consts::PI / 180.0;
 /// A rotation this close to z is a turn about z (its axis' x, y; radians of its angle below
 /// which it is no turn at all).
 const AXIS_TOLERANCE: f64 = 1e-6;
+/// A symmetry's quaternion this close to (0, 0, ±1, 0) is the half turn about z.
+const HALF_TURN_TOLERANCE: f64 = 1e-3;
 
 /// Whether `symmetry` is about the object's z axis only: every rotation about z, or a finite
 /// set of turns about it.
@@ -41,6 +43,23 @@ pub fn turns_about_z(symmetry: &Symmetry) -> bool {
                     .iter()
                     .all(|q| q[0].abs() < AXIS_TOLERANCE && q[1].abs() < AXIS_TOLERANCE)
         }
+    }
+}
+
+/// The half turn about z, when it is the whole of `symmetry` (a brush with its post in the
+/// middle of its head, a rectangular tray): such an object is no round one, a person holds it
+/// one way or the other, so its ℱ is put on the one copy or the other ([`align_copies`]), not
+/// turned through every angle.
+pub fn lone_half_turn(symmetry: &Symmetry) -> Option<Isometry3<f64>> {
+    match symmetry {
+        Symmetry::Finite { rotations_xyzw } if rotations_xyzw.len() == 1 => {
+            let q = rotations_xyzw[0];
+            let half = q[0].abs() < HALF_TURN_TOLERANCE
+                && q[1].abs() < HALF_TURN_TOLERANCE
+                && q[3].abs() < HALF_TURN_TOLERANCE;
+            half.then(|| turn(std::f64::consts::PI))
+        }
+        _ => None,
     }
 }
 
@@ -58,8 +77,18 @@ pub fn turned(
     psi_m: f64,
     psi_s: f64,
 ) -> ManipulationInteraction {
-    let master_keypoint = turn(psi_m) * interaction.master_keypoint;
-    let slave_keypoint = turn(psi_s) * interaction.slave_keypoint;
+    reframed(interaction, &turn(psi_m), &turn(psi_s))
+}
+
+/// `interaction` with ℱ_m moved to `m · ℱ_m` and ℱ_s to `s · ℱ_s` (m, s in the objects' frames:
+/// a turn about the axis, a symmetric copy), χ following.
+pub fn reframed(
+    interaction: &ManipulationInteraction,
+    m: &Isometry3<f64>,
+    s: &Isometry3<f64>,
+) -> ManipulationInteraction {
+    let master_keypoint = m * interaction.master_keypoint;
+    let slave_keypoint = s * interaction.slave_keypoint;
     let left = master_keypoint.inverse() * interaction.master_keypoint;
     let right = interaction.slave_keypoint.inverse() * slave_keypoint;
     ManipulationInteraction {
@@ -76,6 +105,67 @@ pub fn turned(
             })
             .collect(),
     }
+}
+
+/// Every demo after the first with ℱ_m and ℱ_s on whichever copy of its master and slave
+/// (`object_from_copy`, [`super::object_symmetry::model_yaw_copy`]; the object itself or its
+/// copy) brings its constrained motion closest to the first's: the tracker may have fitted
+/// either copy of such an object in each demo, and the motion tells which one the demonstrator
+/// treated as the first demo's. `None` for an object without a copy.
+/// The motion is compared by its path and its orientation (`COPY_ROTATION_WEIGHT_M_PER_RAD`): a
+/// brush's copy moves its keypoint 7 cm across the head, as far as another demo's lane lies
+/// from the first's, but turns the brush about — the copies of master and slave that hold the
+/// tool as the first demo did are the candidates, and the path tells the master's from the
+/// slave's.
+pub fn align_copies(
+    demos: Vec<ManipulationInteraction>,
+    master_copies: &[Option<Isometry3<f64>>],
+    slave_copies: &[Option<Isometry3<f64>>],
+) -> Vec<ManipulationInteraction> {
+    let Some(first) = demos.first().cloned() else {
+        return demos;
+    };
+    let reference = constrained_part(&first.waypoints);
+    let reference_rotation = mean_rotation(&rotations(&reference));
+    let reference = positions(&reference);
+    let options = |copy: Option<&Option<Isometry3<f64>>>| {
+        let mut o = vec![Isometry3::identity()];
+        o.extend(copy.copied().flatten());
+        o
+    };
+    demos
+        .into_iter()
+        .enumerate()
+        .map(|(i, d)| {
+            if i == 0 {
+                return d;
+            }
+            let mut best = (f64::INFINITY, d.clone());
+            for m in options(master_copies.get(i)) {
+                for s in options(slave_copies.get(i)) {
+                    let r = reframed(&d, &m, &s);
+                    let part = constrained_part(&r.waypoints);
+                    let turned = mean_rotation(&rotations(&part)).angle_to(&reference_rotation);
+                    let e = path_distance(&positions(&part), &reference)
+                        + COPY_ROTATION_WEIGHT_M_PER_RAD * turned;
+                    if e < best.0 {
+                        best = (e, r);
+                    }
+                }
+            }
+            best.1
+        })
+        .collect()
+}
+
+/// What a turn of the slave against the master counts in [`align_copies`], metres of path per
+/// radian (a half turn: 16 cm).
+const COPY_ROTATION_WEIGHT_M_PER_RAD: f64 = 0.05;
+
+fn rotations(w: &[Waypoint]) -> Vec<UnitQuaternion<f64>> {
+    w.iter()
+        .map(|w| w.master_keypoint_from_slave_keypoint.rotation)
+        .collect()
 }
 
 fn positions(w: &[Waypoint]) -> Vec<Point3<f64>> {
@@ -186,6 +276,40 @@ mod tests {
     }
 
     #[test]
+    fn a_demo_on_the_turned_copy_of_its_master_is_put_back_on_the_first_ones() {
+        let first = demo();
+        // The master's copy: a half turn about the vertical through (0.07, 0, 0).
+        let copy = Isometry3::rotation_wrt_point(
+            UnitQuaternion::from_axis_angle(&Vector3::z_axis(), std::f64::consts::PI),
+            Point3::new(0.07, 0.0, 0.0),
+        );
+        // The same motion, with the master tracked as its copy: the first demo's ℱ_m put on it
+        // sits on the copy, so the waypoints are the motion seen from the other end.
+        let seen = reframed(&first, &copy, &Isometry3::identity());
+        let before = path_distance(&positions(&seen.waypoints), &positions(&first.waypoints));
+        assert!(before > 0.02, "{before}");
+        let aligned = align_copies(
+            vec![first.clone(), seen.clone()],
+            &[None, Some(copy)],
+            &[None, None],
+        );
+        let after = path_distance(
+            &positions(&aligned[1].waypoints),
+            &positions(&first.waypoints),
+        );
+        assert!(after < 1e-9, "{after}");
+        assert!(
+            (aligned[1].master_keypoint.translation.vector
+                - first.master_keypoint.translation.vector)
+                .norm()
+                < 1e-9
+        );
+        // Without a copy, the demo is kept as it is.
+        let kept = align_copies(vec![first, seen.clone()], &[None, None], &[None, None]);
+        assert_eq!(kept[1], seen);
+    }
+
+    #[test]
     fn symmetries_about_z_are_told_from_others() {
         assert!(turns_about_z(&Symmetry::AboutZ));
         assert!(!turns_about_z(&Symmetry::Spherical));
@@ -202,6 +326,14 @@ mod tests {
         assert!(!turns_about_z(&Symmetry::Finite {
             rotations_xyzw: vec![]
         }));
+        // The half turn alone is a copy, not a round object; with the quarter turns it is none.
+        let half = Symmetry::Finite {
+            rotations_xyzw: vec![[0.0, 0.0, 1.0, 0.0]],
+        };
+        let copy = lone_half_turn(&half).unwrap();
+        assert!((copy * Point3::new(1.0, 0.0, 0.0) - Point3::new(-1.0, 0.0, 0.0)).norm() < 1e-12);
+        assert!(lone_half_turn(&quarter).is_none());
+        assert!(lone_half_turn(&Symmetry::AboutZ).is_none());
     }
 
     #[test]

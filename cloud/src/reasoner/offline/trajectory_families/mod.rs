@@ -5,8 +5,9 @@
 //! parameter expressions, f_s: the waypoint generator). Model selection takes the simplest
 //! family that fits every demo within tolerance: line, rotation about an axis, a turn about
 //! an axis and back, spiral, the
-//! demonstrated path scaled to the master's bounding box (always fits one demo), then a carry
-//! with a free spot to put the object down (demos that each put it somewhere else).
+//! demonstrated path scaled to the master's bounding box (always fits one demo), a stroke with a
+//! free lane, start and end (demos that each swept another lane), then a carry with a free spot
+//! to put the object down (demos that each put it somewhere else).
 
 mod arc;
 pub mod carry;
@@ -16,6 +17,7 @@ mod line;
 mod param_model;
 mod path;
 mod spiral;
+mod stroke;
 mod turn_and_back;
 
 use nalgebra::{Isometry3, Point3, UnitQuaternion, Vector3};
@@ -75,6 +77,7 @@ pub fn fit_all(demos: &[DemoPath<'_>], master_keypoint: &Isometry3<f64>) -> Vec<
         turn_and_back::fit(demos),
         spiral::fit(demos),
         path::fit(demos, master_keypoint),
+        stroke::fit(demos),
         carry::fit(demos),
     ]
     .into_iter()
