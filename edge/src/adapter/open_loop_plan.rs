@@ -12,10 +12,12 @@
 //!
 //! After a skill whose demonstrator let go, the fingers open and the gripper backs off upward.
 
-use nalgebra::{Isometry3, Translation3, Vector3};
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
 
-use fmimic_shared::model::{ObjectProperties, Phase, SkillContent, Waypoint, canonical_pose, pose};
+use fmimic_shared::model::{
+    ObjectProperties, Phase, SkillContent, Symmetry, Waypoint, canonical_pose, pose,
+};
 use fmimic_shared::program::{ProgramInputs, ProgramLimits, run_program};
 
 use super::AdaptError;
@@ -29,6 +31,17 @@ pub struct SceneObject {
     pub world_from_object: Isometry3<f64>,
     #[serde(default)]
     pub properties: Option<ObjectProperties>,
+    /// A turn about the canonical frame's z axis (rad), for an object the skill found
+    /// rotationally symmetric about z or about every axis: its canonical frame fixes the
+    /// unobservable rotation by a convention (x towards the world's x), and every turn about
+    /// the axis is an equally valid frame for the skill; the executor tries others when the
+    /// convention's is infeasible (`executor::pose_variants::symmetry_turn_variants`).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub symmetry_turn_rad: f64,
+}
+
+fn is_zero(x: &f64) -> bool {
+    *x == 0.0
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -98,6 +111,11 @@ fn find(
     let mut o = o.clone();
     if let Some(symmetry) = skill.symmetries.get(name) {
         o.world_from_object = canonical_pose(&o.world_from_object, symmetry);
+        if o.symmetry_turn_rad != 0.0 && matches!(symmetry, Symmetry::AboutZ | Symmetry::Spherical)
+        {
+            o.world_from_object *=
+                UnitQuaternion::from_axis_angle(&Vector3::z_axis(), o.symmetry_turn_rad);
+        }
     }
     Ok(o)
 }

@@ -165,6 +165,7 @@ impl TaskRunner for OpenLoopRunner {
                     name: o.name.clone(),
                     world_from_object: o.world_from_object,
                     properties: None,
+                    symmetry_turn_rad: 0.0,
                 })
                 .collect();
             let plan_input: Vec<(String, SkillContent)> = skills

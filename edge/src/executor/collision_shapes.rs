@@ -143,6 +143,30 @@ pub fn gripper_collisions<'s>(
         .collect()
 }
 
+/// The names of the shapes a box (`world_from_box`, half extents) intersects.
+pub fn box_collisions<'s>(
+    world_from_box: &Isometry3<f64>,
+    half_extents_m: &[f64; 3],
+    shapes: impl IntoIterator<Item = &'s SceneShape>,
+) -> Vec<&'s str> {
+    let pose = to_parry(world_from_box);
+    let shape = cuboid(half_extents_m);
+    shapes
+        .into_iter()
+        .filter(|s| {
+            query::intersection_test(
+                &pose,
+                &shape,
+                &to_parry(&s.world_from_box),
+                &cuboid(&s.half_extents_m),
+            )
+            .map(|r| r.intersecting)
+            .unwrap_or(false)
+        })
+        .map(|s| s.name.as_str())
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     #![allow(clippy::unwrap_used, clippy::expect_used)]

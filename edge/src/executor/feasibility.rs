@@ -5,12 +5,18 @@
 //! workspace, its step is within the speed/time limits, and the gripper's boxes hit none of
 //! the scene's boxes — except the objects the skill is meant to touch (the grasped or held
 //! object, the manipulation's target).
+//!
+//! An object the candidate carries is checked where it is put down: at each opening of the
+//! fingers that lets it go, its box (shrunk by `PLACE_MARGIN_M` a side, so that boxes touching
+//! at a face do not count) must hit no other object's box — except the skill's own objects and
+//! those it already overlapped when it was taken (its structure: the cabinet a drawer slides in,
+//! the beads inside a cup). A lid put down on the saucepan's handle is refused there.
 
 use std::collections::BTreeSet;
 
 use nalgebra::Isometry3;
 
-use super::collision_shapes::{GripperGeometry, SceneShape, gripper_collisions};
+use super::collision_shapes::{GripperGeometry, SceneShape, box_collisions, gripper_collisions};
 use crate::adapter::RobotStep;
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -70,6 +76,23 @@ impl Feasibility {
     }
 }
 
+/// Boxes touching at a face, or a box's looseness around its object, are no collision of a
+/// carried object: its box is shrunk by this a side (m).
+pub const PLACE_MARGIN_M: f64 = 0.005;
+
+/// Finger commands closer than this to the present opening neither grasp nor release (m).
+const WIDTH_EPS_M: f64 = 0.001;
+
+/// An object a candidate carries.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Carried {
+    /// Its box in the world where it is taken (as perceived before the grasp).
+    pub shape: SceneShape,
+    /// Where the gripper holds the box when the candidate starts with it held; `None`: taken
+    /// at the candidate's first closing of the fingers, from the pose the gripper stands at.
+    pub gripper_from_box: Option<Isometry3<f64>>,
+}
+
 /// Feasibility of `steps` started from `start` (the gripper's present pose), with `excluded`
 /// object names not counted as collisions.
 pub fn feasibility(
@@ -77,6 +100,22 @@ pub fn feasibility(
     steps: &[RobotStep],
     shapes: &[SceneShape],
     excluded: &BTreeSet<String>,
+    params: &FeasibilityParams,
+) -> Feasibility {
+    feasibility_carrying(start, steps, shapes, excluded, None, params)
+}
+
+fn shrunk(h: &[f64; 3]) -> [f64; 3] {
+    h.map(|x| (x - PLACE_MARGIN_M).max(0.1 * x))
+}
+
+/// [`feasibility`], with `carried` checked where it is put down (module docs).
+pub fn feasibility_carrying(
+    start: &Isometry3<f64>,
+    steps: &[RobotStep],
+    shapes: &[SceneShape],
+    excluded: &BTreeSet<String>,
+    carried: Option<&Carried>,
     params: &FeasibilityParams,
 ) -> Feasibility {
     let obstacles: Vec<&SceneShape> = shapes
@@ -99,9 +138,59 @@ pub fn feasibility(
     };
     let mut width = params.initial_width_m;
     let mut from = *start;
+    // The carried object's obstacles (not the skill's objects, not the table, not its own
+    // structure), and where the gripper holds its box while it is carried.
+    let carried_obstacles = |world_from_box: &Isometry3<f64>, c: &Carried| -> Vec<&SceneShape> {
+        let structure = box_collisions(
+            world_from_box,
+            &shrunk(&c.shape.half_extents_m),
+            obstacles.iter().copied(),
+        );
+        obstacles
+            .iter()
+            .copied()
+            .filter(|s| s.name != c.shape.name && s.name != "table")
+            .filter(|s| !structure.contains(&s.name.as_str()))
+            .collect()
+    };
+    let mut carrying: Option<(Isometry3<f64>, Vec<&SceneShape>)> = carried.and_then(|c| {
+        c.gripper_from_box
+            .map(|g| (g, carried_obstacles(&(start * g), c)))
+    });
     for step in steps {
         let (to, label) = match step {
             RobotStep::SetGripper { width_m, .. } => {
+                if let Some(c) = carried {
+                    if *width_m < width - WIDTH_EPS_M && carrying.is_none() {
+                        // Taken here: the box stays where the gripper found it.
+                        carrying = Some((
+                            from.inverse() * c.shape.world_from_box,
+                            carried_obstacles(&c.shape.world_from_box, c),
+                        ));
+                    } else if *width_m > width + WIDTH_EPS_M
+                        && let Some((gripper_from_box, around)) = carrying.take()
+                    {
+                        // Let go here: it must not be put down on another object.
+                        f.samples += 1;
+                        let hits = box_collisions(
+                            &(from * gripper_from_box),
+                            &shrunk(&c.shape.half_extents_m),
+                            around,
+                        );
+                        if !hits.is_empty() {
+                            f.collisions += 1;
+                            bad += 1;
+                            note(
+                                &mut f,
+                                format!(
+                                    "release: the carried {} would be put down on {}",
+                                    c.shape.name,
+                                    hits.join(", ")
+                                ),
+                            );
+                        }
+                    }
+                }
                 width = *width_m;
                 continue;
             }

@@ -22,18 +22,25 @@ mod run_log;
 mod skill_source;
 mod trajectory_candidates;
 
-pub use collision_shapes::{GripperGeometry, SceneShape, gripper_collisions, scene_shapes};
+pub use collision_shapes::{
+    GripperGeometry, SceneShape, box_collisions, gripper_collisions, scene_shapes,
+};
 pub use contact_search::{ContactSearchParams, offset_pose, shortfall, spiral_offsets};
 pub use error::ExecutorError;
 pub use execute::{
     FollowCheck, MonitorParams, execute_steps, follow_check, grasp_encloses, holding, observed_pose,
 };
 pub use failure_correction::{Failure, Recovery, back_off, correct};
-pub use feasibility::{Feasibility, FeasibilityParams, feasibility, rank};
+pub use feasibility::{
+    Carried, Feasibility, FeasibilityParams, PLACE_MARGIN_M, feasibility, feasibility_carrying,
+    rank,
+};
 pub use grasp_candidates::{GraspCandidate, GraspPad, grasp_candidates, padded_region};
 pub use high_level_plan::{HighLevelPlan, detections, high_level_plan};
 pub use pose_filter::{PoseFilterParams, filtered, robust_mean};
-pub use pose_variants::{SceneVariant, apply_to_observation, half_turns, scene_variants};
+pub use pose_variants::{
+    SceneVariant, apply_to_observation, half_turns, scene_variants, symmetry_turn_variants,
+};
 pub use retrieval::{RetrievalParams, Retrieved, retrieve_skill, shape_similarity, text_scores};
 pub use run::{ExecutorParams, RunInputs, RunResult, run_task, scene_from_observation};
 pub use run_log::{RunLog, TOPICS, Topic};

@@ -6,6 +6,13 @@
 //! feasible, also tries the object's half-turned poses (paper "Skill Adapter": the candidate
 //! with the highest feasibility fraction is executed); the one chosen holds for the rest of
 //! the run so that later subtasks and the monitor see the object in the same frame.
+//!
+//! An object symmetric about an axis has no observable rotation about it: a skill keeps its
+//! keypoint frames in the object's canonical frame, whose turn about the axis is a convention
+//! (`canonical_pose`). A lid's move off its saucepan, learned in that frame, goes the same way
+//! in the world whatever the scene, onto the pan's handle where it stands there. Every turn
+//! about the axis is as valid a frame for the skill, so those turns are variants too
+//! (`symmetry_turn_variants`), tried with the half-turns.
 
 use std::collections::BTreeMap;
 
@@ -47,7 +54,48 @@ pub fn apply_to_observation(
 pub struct SceneVariant {
     /// object_from_variant of the objects turned here.
     pub object_from_variant: BTreeMap<String, Isometry3<f64>>,
+    /// Turns about the symmetry axis of the objects turned so (`SceneObject::symmetry_turn_rad`).
+    pub symmetry_turns: BTreeMap<String, f64>,
     pub scene: Vec<SceneObject>,
+}
+
+/// For each of `objects` (those the skills found symmetric about their z axis or every axis),
+/// the scene with that object's canonical frame turned by k·2π/`turns` about its axis,
+/// k = 1 … turns − 1; at most `max` variants.
+pub fn symmetry_turn_variants(
+    scene: &[SceneObject],
+    objects: &[String],
+    turns: usize,
+    max: usize,
+) -> Vec<SceneVariant> {
+    let mut out = Vec::new();
+    for name in objects {
+        if !scene.iter().any(|o| &o.name == name) {
+            continue;
+        }
+        for k in 1..turns {
+            if out.len() >= max {
+                return out;
+            }
+            let turn = std::f64::consts::TAU * k as f64 / turns as f64;
+            let scene = scene
+                .iter()
+                .map(|o| {
+                    let mut o = o.clone();
+                    if &o.name == name {
+                        o.symmetry_turn_rad = turn;
+                    }
+                    o
+                })
+                .collect();
+            out.push(SceneVariant {
+                object_from_variant: BTreeMap::new(),
+                symmetry_turns: BTreeMap::from([(name.clone(), turn)]),
+                scene,
+            });
+        }
+    }
+    out
 }
 
 /// Every combination of {as perceived, three half-turns} over `objects` (those of the scene
@@ -90,6 +138,7 @@ pub fn scene_variants(scene: &[SceneObject], objects: &[String], max: usize) -> 
             .collect();
         out.push(SceneVariant {
             object_from_variant,
+            symmetry_turns: BTreeMap::new(),
             scene,
         });
     }
@@ -185,6 +234,7 @@ mod tests {
             name: name.into(),
             world_from_object: Isometry3::translation(0.1, 0.0, 0.0),
             properties: with.then(|| props([0.04, 0.04, 0.02], 0.01)),
+            symmetry_turn_rad: 0.0,
         };
         let scene = vec![object("a", true), object("b", true), object("c", false)];
         let names = ["a".to_owned(), "b".to_owned(), "c".to_owned()];

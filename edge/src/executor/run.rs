@@ -15,7 +15,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
 use fmimic_shared::model::{
-    ObjectProperties, Phase, RunOutcome, RunReport, SkillContent, SubtaskReport, pose,
+    ObjectProperties, Phase, RunOutcome, RunReport, SkillContent, SubtaskReport, Symmetry, pose,
 };
 use fmimic_shared::reasoner::Reasoner;
 use fmimic_shared::text::TextEmbedder;
@@ -27,12 +27,12 @@ use super::execute::{
     MonitorParams, execute_steps, follow_check, grasp_encloses, holding, observed_pose,
 };
 use super::failure_correction::{Failure, Recovery, back_off, correct};
-use super::feasibility::{FeasibilityParams, feasibility, rank};
+use super::feasibility::{Carried, FeasibilityParams, feasibility_carrying, rank};
 use super::gather_check::{gather_check, half_width_across, stroke_lane};
 use super::grasp_candidates::{GraspPad, grasp_candidates};
 use super::high_level_plan::high_level_plan;
 use super::pose_filter::{PoseFilterParams, filtered};
-use super::pose_variants::{apply_to_observation, scene_variants};
+use super::pose_variants::{apply_to_observation, scene_variants, symmetry_turn_variants};
 use super::retrieval::{RetrievalParams, Retrieved, retrieve_skill};
 use super::run_log::{RunLog, Topic};
 use super::trajectory_candidates::{shifted, trajectory_candidates, with_fixed_grasp};
@@ -50,6 +50,9 @@ pub struct ExecutorParams {
     /// Scenes with symmetric objects half-turned tried when no candidate on the perceived
     /// poses is feasible (`pose_variants.rs`); 0: never.
     pub max_pose_variants: usize,
+    /// Turns about the axis tried for an object symmetric about it, when no candidate on the
+    /// perceived poses is feasible: k·2π/n (`pose_variants::symmetry_turn_variants`).
+    pub symmetry_turns: usize,
     /// Seeds the grasp sampling.
     pub seed: u64,
     /// Corrections per subtask (paper: 2).
@@ -70,6 +73,7 @@ impl Default for ExecutorParams {
             grasp_candidates: 8,
             grasp_pad: GraspPad::default(),
             max_pose_variants: 64,
+            symmetry_turns: 8,
             seed: 0,
             max_corrections: 2,
             adapt: AdaptParams::default(),
@@ -134,9 +138,31 @@ pub fn scene_from_observation(
                 name: o.name.clone(),
                 world_from_object: o.world_from_object,
                 properties: properties.get(&o.name).cloned(),
+                symmetry_turn_rad: 0.0,
             })
         })
         .collect()
+}
+
+/// The gripper pose commanded where the fingers first close (the last move before the first
+/// gripper command that narrows them below the opening before it).
+fn pose_at_close(steps: &[RobotStep]) -> Option<Isometry3<f64>> {
+    let mut width = f64::INFINITY;
+    let mut at = None;
+    for s in steps {
+        match s {
+            RobotStep::MoveTo {
+                world_from_gripper, ..
+            } => at = Some(*world_from_gripper),
+            RobotStep::SetGripper { width_m, .. } => {
+                if *width_m < width - 1e-3 && width.is_finite() {
+                    return at;
+                }
+                width = *width_m;
+            }
+        }
+    }
+    None
 }
 
 /// A grasp that was made: the held object and where the gripper holds it.
@@ -148,6 +174,9 @@ struct Held {
     world_from_object_at_grasp: Isometry3<f64>,
     /// Whether the grasp encloses the object (else it is a closed-finger push).
     encloses: bool,
+    /// Where the gripper took it: gripper_from_object, from the gripper's measured pose after
+    /// closing and the object's pose the grasp was planned on.
+    gripper_from_object: Isometry3<f64>,
 }
 
 #[derive(Debug, Serialize)]
@@ -213,6 +242,9 @@ struct Run<'a> {
     /// object_from_variant of the objects seen in a half-turned frame (`pose_variants.rs`),
     /// applied to every observation once chosen.
     variants: BTreeMap<String, Isometry3<f64>>,
+    /// Turns about the symmetry axis chosen for symmetric objects (`pose_variants.rs`),
+    /// applied to every scene once chosen.
+    turns: BTreeMap<String, f64>,
 }
 
 /// Runs `inputs.instruction` on `robot`.
@@ -248,6 +280,7 @@ pub fn run_task(
         timings: &timings,
         reports: Vec::new(),
         variants: BTreeMap::new(),
+        turns: BTreeMap::new(),
     };
     let outcome = match run.run() {
         Ok(()) => RunOutcome::Success,
@@ -502,6 +535,11 @@ impl Run<'_> {
             };
             let observation = self.observe(subtask)?;
             let mut scene = scene_from_observation(&observation, properties)?;
+            for o in &mut scene {
+                if let Some(t) = self.turns.get(&o.name) {
+                    o.symmetry_turn_rad = *t;
+                }
+            }
             if let Some(h) = &held
                 && let Some(o) = scene.iter_mut().find(|o| o.name == h.object)
             {
@@ -567,18 +605,48 @@ impl Run<'_> {
                 }
                 let mut fp = self.params.feasibility;
                 fp.initial_width_m = observation.gripper.width_m;
+                let monitor = self.params.monitor;
                 let score = |scene: &[SceneObject], candidates: &[_]| -> Vec<_> {
                     let shapes = scene_shapes(scene, fp.table_z_m);
+                    let shape_of = |name: &str| shapes.iter().find(|s| s.name == name).cloned();
+                    // What the candidate carries: a grasp's object once the fingers close on
+                    // it (a grasp that encloses it), or the object already held.
+                    let held_carried = held.as_ref().filter(|h| h.encloses).and_then(|h| {
+                        let p = properties.get(&h.object)?;
+                        Some(Carried {
+                            shape: shape_of(&h.object)?,
+                            gripper_from_box: Some(h.gripper_from_object * p.object_from_bbox),
+                        })
+                    });
                     candidates
                         .iter()
                         .map(|c: &super::TrajectoryCandidate| {
                             let all: Vec<RobotStep> =
                                 c.steps.iter().chain(&c.lookahead).cloned().collect();
-                            feasibility(
+                            let carried = match &c.grasp {
+                                Some(g) => {
+                                    let object = &content.master.name;
+                                    let props = properties.get(object).unwrap_or(&content.master);
+                                    grasp_encloses(
+                                        props,
+                                        &g.object_from_gripper,
+                                        monitor.enclose_margin_m,
+                                    )
+                                    .then(|| shape_of(object))
+                                    .flatten()
+                                    .map(|shape| Carried {
+                                        shape,
+                                        gripper_from_box: None,
+                                    })
+                                }
+                                None => held_carried.clone(),
+                            };
+                            feasibility_carrying(
                                 &observation.gripper.world_from_gripper,
                                 &all,
                                 &shapes,
                                 &excluded,
+                                carried.as_ref(),
                                 &fp,
                             )
                         })
@@ -599,7 +667,30 @@ impl Run<'_> {
                         .filter(|o| !self.variants.contains_key(*o))
                         .cloned()
                         .collect();
-                    for v in scene_variants(&scene, &objects, self.params.max_pose_variants) {
+                    // Of those, the ones a skill here found symmetric about an axis.
+                    let symmetric: Vec<String> = objects
+                        .iter()
+                        .filter(|o| !self.turns.contains_key(*o))
+                        .filter(|o| {
+                            std::iter::once(&current).chain(&following).any(|s| {
+                                matches!(
+                                    s.1.symmetries.get(*o),
+                                    Some(Symmetry::AboutZ | Symmetry::Spherical)
+                                )
+                            })
+                        })
+                        .cloned()
+                        .collect();
+                    let tried_variants =
+                        scene_variants(&scene, &objects, self.params.max_pose_variants)
+                            .into_iter()
+                            .chain(symmetry_turn_variants(
+                                &scene,
+                                &symmetric,
+                                self.params.symmetry_turns,
+                                self.params.max_pose_variants,
+                            ));
+                    for v in tried_variants {
                         // A variant the adapter cannot plan on is no candidate.
                         let Ok(c) = trajectory_candidates(
                             subtask,
@@ -659,9 +750,11 @@ impl Run<'_> {
                     self.log.put(
                         Topic::Events,
                         &serde_json::json!({ "subtask": subtask,
-                            "half_turned": v.object_from_variant.keys().collect::<Vec<_>>() }),
+                            "half_turned": v.object_from_variant.keys().collect::<Vec<_>>(),
+                            "turned_about_symmetry_axis": &v.symmetry_turns }),
                     );
                     self.variants.extend(v.object_from_variant);
+                    self.turns.extend(v.symmetry_turns);
                     scene = v.scene;
                 }
                 let steps = match offset.take() {
@@ -738,6 +831,10 @@ impl Run<'_> {
                                 object_from_gripper: grasp.object_from_gripper,
                                 world_from_object_at_grasp: at_grasp,
                                 encloses,
+                                gripper_from_object: pose_at_close(&steps)
+                                    .unwrap_or(after.gripper.world_from_gripper)
+                                    .inverse()
+                                    * at_grasp,
                             });
                             done.truncate(i);
                             done.push((
