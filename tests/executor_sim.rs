@@ -9,7 +9,7 @@ use std::collections::BTreeMap;
 use fmimic::run_local::{LocalRun, load_skills, run_on, stdio_sim_robot};
 use fmimic_cloud::reasoner::OfflineReasoner;
 use fmimic_edge::executor::{ExecutorError, ExecutorParams, InMemorySkills, RunInputs, run_task};
-use fmimic_edge::robot::{Motion, Observation, Robot, RobotError, Variant};
+use fmimic_edge::robot::{Motion, ObjectBox, Observation, Robot, RobotError, Variant};
 use nalgebra::{Isometry3, Vector3};
 
 fn learned(task: &str) -> InMemorySkills {
@@ -152,6 +152,9 @@ impl<R: Robot> Robot for FirstGraspMisses<R> {
     }
     fn query_success(&mut self) -> Result<bool, RobotError> {
         self.inner.query_success()
+    }
+    fn object_boxes(&mut self) -> Result<Vec<ObjectBox>, RobotError> {
+        self.inner.object_boxes()
     }
 }
 

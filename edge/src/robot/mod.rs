@@ -2,6 +2,7 @@
 //! (`<p>/robot/<robot>/command`, messages in `fmimic_shared::protocol::messages::robot`), so
 //! the executor does not care whether the bridge is reached over Zenoh or lives in-process.
 
+mod object_boxes;
 mod stdio_robot;
 
 use nalgebra::{Isometry3, Vector3};
@@ -10,8 +11,9 @@ use thiserror::Error;
 use fmimic_shared::protocol::messages::robot::RobotResponse;
 
 pub use fmimic_shared::protocol::messages::robot::{
-    ErrorCode, GripperState, Observation, ObservedObject, RemoteError, Variant,
+    ErrorCode, GripperState, ObjectBox, Observation, ObservedObject, RemoteError, Variant,
 };
+pub use object_boxes::{perceived_properties, properties_of_boxes};
 pub use stdio_robot::StdioRobot;
 
 /// What a motion command reports back.
@@ -77,6 +79,11 @@ pub trait Robot: Send {
     fn set_gripper(&mut self, width_m: f64, max_force_n: f64) -> Result<Motion, RobotError>;
     /// The task's success predicate (a sim bridge only: ground truth for evaluation).
     fn query_success(&mut self) -> Result<bool, RobotError>;
+    /// The bounding box of each perceived object. A robot without that perception reports
+    /// none; a bridge that predates the command refuses it (see [`perceived_properties`]).
+    fn object_boxes(&mut self) -> Result<Vec<ObjectBox>, RobotError> {
+        Ok(Vec::new())
+    }
 }
 
 /// The reply to a command that answers with an observation (reset, observe).
@@ -123,12 +130,25 @@ pub(crate) fn expect_success(
     }
 }
 
+/// The reply to object_boxes.
+pub(crate) fn expect_object_boxes(
+    robot: &str,
+    command: &'static str,
+    response: RobotResponse,
+) -> Result<Vec<ObjectBox>, RobotError> {
+    match response {
+        RobotResponse::ObjectBoxes { objects } => Ok(objects),
+        other => Err(unexpected_reply(robot, command, &other)),
+    }
+}
+
 /// A well-formed reply of the wrong kind for its command.
 fn unexpected_reply(robot: &str, command: &'static str, response: &RobotResponse) -> RobotError {
     let kind = match response {
         RobotResponse::Observation(_) => "an observation",
         RobotResponse::Motion { .. } => "a motion",
         RobotResponse::Success { .. } => "a success answer",
+        RobotResponse::ObjectBoxes { .. } => "object boxes",
         RobotResponse::Error(_) => "an error",
     };
     RobotError::BadReply {

@@ -15,7 +15,7 @@ use fmimic_shared::protocol::{
 };
 use fmimic_shared::validate::SCHEMA_VERSION;
 
-use super::{Motion, Observation, Robot, RobotError, Variant};
+use super::{Motion, ObjectBox, Observation, Robot, RobotError, Variant};
 
 /// A robot bridge running as a child process, spoken to over its stdin / stdout.
 #[derive(Debug)]
@@ -265,6 +265,11 @@ impl Robot for StdioRobot {
     fn query_success(&mut self) -> Result<bool, RobotError> {
         let response = self.call("query_success", RobotCommand::QuerySuccess)?;
         super::expect_success(&self.name, "query_success", response)
+    }
+
+    fn object_boxes(&mut self) -> Result<Vec<ObjectBox>, RobotError> {
+        let response = self.call("object_boxes", RobotCommand::ObjectBoxes)?;
+        super::expect_object_boxes(&self.name, "object_boxes", response)
     }
 }
 

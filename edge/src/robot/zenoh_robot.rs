@@ -14,7 +14,7 @@ use fmimic_shared::protocol::{
 };
 use fmimic_shared::validate::SCHEMA_VERSION;
 
-use super::{Motion, Observation, Robot, RobotError, Variant};
+use super::{Motion, ObjectBox, Observation, Robot, RobotError, Variant};
 
 /// Timeouts of a [`ZenohRobot`].
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -53,6 +53,7 @@ fn command_name(c: &RobotCommand) -> &'static str {
         RobotCommand::MoveUntilContact { .. } => "move_until_contact",
         RobotCommand::SetGripper { .. } => "set_gripper",
         RobotCommand::QuerySuccess => "query_success",
+        RobotCommand::ObjectBoxes => "object_boxes",
     }
 }
 
@@ -107,7 +108,9 @@ impl ZenohRobot {
 
     fn call(&mut self, command: RobotCommand) -> Result<RobotResponse, RobotError> {
         let timeout = match command {
-            RobotCommand::Observe | RobotCommand::QuerySuccess => self.timeouts.query,
+            RobotCommand::Observe | RobotCommand::QuerySuccess | RobotCommand::ObjectBoxes => {
+                self.timeouts.query
+            }
             _ => self.timeouts.motion,
         };
         self.call_with_timeout(command, timeout)
@@ -284,5 +287,10 @@ impl Robot for ZenohRobot {
     fn query_success(&mut self) -> Result<bool, RobotError> {
         let r = self.call(RobotCommand::QuerySuccess)?;
         super::expect_success(&self.robot, "query_success", r)
+    }
+
+    fn object_boxes(&mut self) -> Result<Vec<ObjectBox>, RobotError> {
+        let r = self.call(RobotCommand::ObjectBoxes)?;
+        super::expect_object_boxes(&self.robot, "object_boxes", r)
     }
 }

@@ -20,8 +20,8 @@ pub use messages::learn::{
     DemoSource, JobState, LearnChunk, LearnProgress, LearnRequest, MAX_CHUNK_BYTES, MAX_DEMO_BYTES,
 };
 pub use messages::robot::{
-    ErrorCode, GripperState, Observation, ObservedObject, RemoteError, RobotCommand, RobotReply,
-    RobotRequest, RobotResponse, RobotState, Variant,
+    ErrorCode, GripperState, ObjectBox, Observation, ObservedObject, RemoteError, RobotCommand,
+    RobotReply, RobotRequest, RobotResponse, RobotState, Variant,
 };
 pub use messages::sim::{
     RolloutReply, RolloutRequest, RolloutTrajectory, SimResetReply, SimResetRequest,

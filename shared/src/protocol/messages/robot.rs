@@ -54,6 +54,9 @@ pub enum RobotCommand {
     SetGripper { width_m: f64, max_force_n: f64 },
     /// Whether the task's success predicate holds now.
     QuerySuccess,
+    /// The bounding box of each object the robot perceives (answered by `object_boxes`). A
+    /// bridge that predates it refuses it as an unknown command; the edge then runs without.
+    ObjectBoxes,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -75,6 +78,9 @@ pub enum RobotResponse {
     },
     Success {
         success: bool,
+    },
+    ObjectBoxes {
+        objects: Vec<ObjectBox>,
     },
     Error(RemoteError),
 }
@@ -107,6 +113,22 @@ pub struct ObservedObject {
     #[serde(with = "pose")]
     pub world_from_object: Isometry3<f64>,
 }
+
+/// An object's bounding box as the robot perceives it, in the frame of the pose it reports
+/// for the object (as `ObjectProperties` holds it): the box's edge lengths and its centre and
+/// axes in the object frame. A sim bridge computes it from the object's geometry; a real robot
+/// would fit it to the object's segmented point cloud.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ObjectBox {
+    pub name: String,
+    pub bbox_size_m: [f64; 3],
+    #[serde(with = "pose")]
+    pub object_from_bbox: Isometry3<f64>,
+}
+
+/// Longest edge of a perceived bounding box (m).
+pub const MAX_BBOX_EDGE_M: f64 = 10.0;
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -141,7 +163,9 @@ impl Validate for RobotCommand {
     fn validate(&self) -> Result<(), ValidationError> {
         match self {
             RobotCommand::Reset { task, .. } => v::name("task", task),
-            RobotCommand::Observe | RobotCommand::QuerySuccess => Ok(()),
+            RobotCommand::Observe | RobotCommand::QuerySuccess | RobotCommand::ObjectBoxes => {
+                Ok(())
+            }
             RobotCommand::MoveTo {
                 world_from_gripper,
                 max_linear_speed_m_s,
@@ -199,6 +223,39 @@ impl Validate for ObservedObject {
     }
 }
 
+impl Validate for ObjectBox {
+    fn validate(&self) -> Result<(), ValidationError> {
+        v::name("name", &self.name)?;
+        for (i, s) in self.bbox_size_m.iter().enumerate() {
+            let field = format!("bbox_size_m[{i}]");
+            v::finite(&field, *s)?;
+            if !(0.0..=MAX_BBOX_EDGE_M).contains(s) {
+                return Err(ValidationError::Invalid {
+                    field,
+                    reason: format!("edge length {s} m is not in [0, {MAX_BBOX_EDGE_M}] m"),
+                });
+            }
+        }
+        v::pose("object_from_bbox", &self.object_from_bbox)
+    }
+}
+
+/// Validates perceived boxes, naming the object of a bad one (`object_boxes[1] (saucepan)`).
+fn validate_boxes(objects: &[ObjectBox]) -> Result<(), ValidationError> {
+    v::items("object_boxes", objects.len(), 1024)?;
+    for (i, o) in objects.iter().enumerate() {
+        o.validate().map_err(|e| {
+            let name = if v::name("name", &o.name).is_ok() {
+                format!(" ({})", o.name)
+            } else {
+                String::new()
+            };
+            v::prefix(&format!("object_boxes[{i}]{name}"), e)
+        })?;
+    }
+    Ok(())
+}
+
 impl Validate for GripperState {
     fn validate(&self) -> Result<(), ValidationError> {
         v::pose("world_from_gripper", &self.world_from_gripper)?;
@@ -224,6 +281,7 @@ impl Validate for RobotResponse {
                 o.validate().map_err(|e| v::prefix("observation", e))
             }
             RobotResponse::Success { .. } => Ok(()),
+            RobotResponse::ObjectBoxes { objects } => validate_boxes(objects),
             RobotResponse::Error(e) => v::text("error.message", &e.message, v::MAX_TEXT_BYTES),
         }
     }
@@ -256,4 +314,78 @@ impl Message for RobotReply {
 }
 impl Message for RobotState {
     const NAME: &'static str = "RobotState";
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used, clippy::expect_used)]
+    use super::*;
+    use crate::protocol::{decode, encode};
+    use crate::validate::SCHEMA_VERSION;
+
+    fn reply(objects: Vec<ObjectBox>) -> RobotReply {
+        RobotReply {
+            schema_version: SCHEMA_VERSION,
+            request_id: 3,
+            response: RobotResponse::ObjectBoxes { objects },
+        }
+    }
+
+    fn saucepan() -> ObjectBox {
+        ObjectBox {
+            name: "saucepan".into(),
+            bbox_size_m: [0.29, 0.17, 0.07],
+            object_from_bbox: Isometry3::translation(0.06, 0.0, 0.035),
+        }
+    }
+
+    /// CBOR of a reply written by a foreign sender, without encode's own check.
+    fn foreign(r: &RobotReply) -> Vec<u8> {
+        let mut bytes = Vec::new();
+        ciborium::into_writer(r, &mut bytes).unwrap();
+        bytes
+    }
+
+    #[test]
+    fn object_boxes_round_trip() {
+        let r = reply(vec![saucepan()]);
+        let back: RobotReply = decode(&encode(&r).unwrap()).unwrap();
+        assert_eq!(back, r);
+        let request = RobotRequest {
+            schema_version: SCHEMA_VERSION,
+            request_id: 3,
+            command: RobotCommand::ObjectBoxes,
+        };
+        let back: RobotRequest = decode(&encode(&request).unwrap()).unwrap();
+        assert_eq!(back, request);
+    }
+
+    #[test]
+    fn a_nan_or_negative_box_is_refused_naming_the_object() {
+        let lid = ObjectBox {
+            name: "lid".into(),
+            ..saucepan()
+        };
+        for bad in [f64::NAN, -0.01, f64::INFINITY, 11.0] {
+            let mut b = saucepan();
+            b.bbox_size_m[1] = bad;
+            let e = decode::<RobotReply>(&foreign(&reply(vec![lid.clone(), b])))
+                .unwrap_err()
+                .to_string();
+            assert!(
+                e.contains("object_boxes[1] (saucepan).bbox_size_m[1]"),
+                "{bad}: {e}"
+            );
+        }
+        let mut b = saucepan();
+        b.object_from_bbox.translation.vector.z = f64::NAN;
+        let e = decode::<RobotReply>(&foreign(&reply(vec![b])))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("(saucepan).object_from_bbox"), "{e}");
+        // A flat object (a mark on the table) has a zero edge.
+        let mut flat = saucepan();
+        flat.bbox_size_m[2] = 0.0;
+        assert!(reply(vec![flat]).validate().is_ok());
+    }
 }
