@@ -3,7 +3,9 @@
 - ``command`` (queryable): a `RobotRequest` (see docs/PROTOCOL.md) → a `RobotReply` echoing
   its ``request_id``. Commands: reset(task, variant, seed); observe (object poses with
   perception noise, default σ = 5 mm / 2°; gripper state; forces); move_to a pose within speed
-  limits; move_until_contact with a force threshold; set_gripper; query_success.
+  limits; move_until_contact with a force threshold; set_gripper; query_success; object_boxes
+  (each object's bounding box in its body frame, from its geoms: the sim's stand-in for a box
+  fitted to the object's segmented point cloud).
 - ``state`` (publication): a `RobotState` after every command.
 
 Every bad request — undecodable bytes, a wrong version, an unknown task, a negative seed, a pose
@@ -111,6 +113,58 @@ def slerp_rot(Ra: np.ndarray, Rb: np.ndarray, s: float) -> np.ndarray:
     return R.reshape(3, 3)
 
 
+# Points on a cylinder's cap circles: their bounds are within 0.2 % of its radius of the exact ones.
+_RING = 64
+
+
+def _geom_points(model, g: int) -> np.ndarray:
+    """Points in the geom's frame whose bounds, in any frame, are the geom's (or just enclose it)."""
+    t = int(model.geom_type[g])
+    size = model.geom_size[g]
+    G = mujoco.mjtGeom
+    if t == G.mjGEOM_MESH:
+        m = model.geom_dataid[g]
+        va, vn = model.mesh_vertadr[m], model.mesh_vertnum[m]
+        return model.mesh_vert[va:va + vn].astype(float)
+    if t == G.mjGEOM_CYLINDER:
+        a = np.linspace(0.0, 2.0 * math.pi, _RING, endpoint=False)
+        ring = np.stack([size[0] * np.cos(a), size[0] * np.sin(a)], axis=1)
+        return np.concatenate([np.column_stack([ring, np.full(_RING, z)]) for z in (-size[1], size[1])])
+    if t in (G.mjGEOM_SPHERE, G.mjGEOM_CAPSULE):
+        # A sphere's bounds in any frame are its centre ± r: centres stand in, widened by the caller.
+        h = size[1] if t == G.mjGEOM_CAPSULE else 0.0
+        return np.array([[0.0, 0.0, -h], [0.0, 0.0, h]])
+    if t in (G.mjGEOM_BOX, G.mjGEOM_ELLIPSOID):
+        centre, half = np.zeros(3), size[:3]
+    else:
+        centre, half = model.geom_aabb[g, :3], model.geom_aabb[g, 3:]
+    return centre + np.array([[sx * half[0], sy * half[1], sz * half[2]]
+                              for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
+
+
+def object_box(model, name: str) -> tuple[np.ndarray, np.ndarray]:
+    """(edge lengths, centre) of the axis-aligned box in the body frame of object `name`
+    around its own geoms: the colliding ones (all if none collides), as learning models an
+    object; a plane is left out."""
+    b = model.body(name).id
+    geoms = [g for g in range(model.ngeom)
+             if model.geom_bodyid[g] == b and int(model.geom_type[g]) != mujoco.mjtGeom.mjGEOM_PLANE]
+    colliding = [g for g in geoms if model.geom_contype[g] or model.geom_conaffinity[g]]
+    geoms = colliding or geoms
+    if not geoms:
+        raise SimError(f"object {name}: no geometry to bound")
+    lo, hi = np.full(3, np.inf), np.full(3, -np.inf)
+    G = mujoco.mjtGeom
+    for g in geoms:
+        R = np.empty(9)
+        mujoco.mju_quat2Mat(R, model.geom_quat[g])
+        pts = _geom_points(model, g) @ R.reshape(3, 3).T + model.geom_pos[g]
+        r = model.geom_size[g][0] if int(model.geom_type[g]) in (G.mjGEOM_SPHERE, G.mjGEOM_CAPSULE) else 0.0
+        lo = np.minimum(lo, pts.min(axis=0) - r)
+        hi = np.maximum(hi, pts.max(axis=0) + r)
+    return hi - lo, (lo + hi) / 2.0
+
+
 class RobotSim:
     """One simulated robot: the episode, its perception noise, and the command handlers."""
 
@@ -118,6 +172,7 @@ class RobotSim:
         self.config = config
         self.ep: Episode | None = None
         self.noise_rng = np.random.default_rng(0)
+        self.boxes: list[dict] = []
 
     # --- commands -------------------------------------------------------------------------
     def handle(self, message: dict) -> dict:
@@ -141,10 +196,20 @@ class RobotSim:
             code = "unknown_task" if "unknown task" in str(e) else "bad_request"
             raise RequestError(code, str(e)) from None
         self.noise_rng = np.random.default_rng([seed, 0x0B5E])
+        self.boxes = []
+        for name in self.ep.objects:
+            size, centre = object_box(self.ep.model, name)
+            self.boxes.append({"name": name, "bbox_size_m": [float(x) for x in size],
+                               "object_from_bbox": p.pack_pose(centre, [0.0, 0.0, 0.0, 1.0])})
         return {"observation": self.observation()}
 
     def cmd_observe(self, _f: dict) -> dict:
         return {"observation": self.observation()}
+
+    def cmd_object_boxes(self, _f: dict) -> dict:
+        # Boxes are fixed per object; in the body frame, so perception noise lies in the pose.
+        self.episode()
+        return {"object_boxes": {"objects": self.boxes}}
 
     def cmd_query_success(self, _f: dict) -> dict:
         return {"success": {"success": self.episode().success()}}

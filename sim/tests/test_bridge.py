@@ -241,3 +241,42 @@ def test_stdio_mode_refuses_an_oversized_frame():
         if proc.poll() is None:
             proc.kill()
             proc.wait(timeout=TIMEOUT_S)
+
+
+def _object_boxes(sim: RobotSim, rid: int) -> dict:
+    name, fields = _reply(handle_bytes(sim, _request(rid, "object_boxes")))
+    assert name == "object_boxes", fields
+    return {o["name"]: o for o in fields["objects"]}
+
+
+def test_object_boxes_bound_each_objects_geoms_in_its_body_frame():
+    sim = RobotSim(BridgeConfig("r_boxes"))
+    name, fields = _reply(handle_bytes(sim, _request(1, "object_boxes")))
+    assert name == "error" and fields["code"] == "not_reset"
+    _reply(handle_bytes(sim, _request(2, {"reset": {"task": "take_lid_off_saucepan", "variant": "seen",
+                                                   "seed": 1004}})))
+    boxes = _object_boxes(sim, 3)
+    observed = [o["name"] for o in sim.observation()["objects"]]
+    assert sorted(boxes) == sorted(observed)
+    m = sim.ep.model
+    # The lid: a disc 4 mm wider than the pan (radius + wall) a side, 6 mm thick, under a knob
+    # reaching 33 mm up (the sim builds cylinders as meshes: their box is of their vertices).
+    lid, pan = boxes["lid"], boxes["saucepan"]
+    t, q = p.unpack_pose(lid["object_from_bbox"])
+    r = pan["bbox_size_m"][1] / 2 + 0.004
+    assert np.allclose(lid["bbox_size_m"], [2 * r, 2 * r, 0.036], atol=1e-3)  # polygon sides
+    assert np.allclose(t, [0.0, 0.0, 0.015], atol=1e-6) and np.allclose(q, [0, 0, 0, 1])
+    # The saucepan's box reaches out along x to the end of its handle.
+    t, _ = p.unpack_pose(pan["object_from_bbox"])
+    g = m.geom("saucepan_handle").id
+    handle_end = m.geom_pos[g][0] + m.geom_aabb[g][0] + m.geom_aabb[g][3]
+    assert abs(t[0] + pan["bbox_size_m"][0] / 2 - handle_end) < 1e-6
+    # Fixed per episode: perception noise lies in the poses, not in the boxes.
+    assert _object_boxes(sim, 4) == boxes
+
+
+def test_a_bridge_without_object_boxes_refuses_it_as_a_bad_request():
+    # What an edge meets at an older bridge: an unknown command is a bad request.
+    sim = RobotSim(BridgeConfig("r_old"))
+    name, fields = _reply(handle_bytes(sim, _request(1, "describe_the_universe")))
+    assert name == "error" and fields["code"] == "bad_request"
