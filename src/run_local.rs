@@ -1,7 +1,6 @@
 //! `fmimic skill run`: a task run by the edge executor on a simulated robot whose bridge is a
 //! child process on stdio (no Zenoh), from the skills of a learned task file.
 
-use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
@@ -9,7 +8,7 @@ use anyhow::{Context, Result, bail};
 use serde::Serialize;
 
 use fmimic_edge::executor::{ExecutorParams, InMemorySkills, RunInputs, run_task};
-use fmimic_edge::robot::{Robot, StdioRobot, Variant};
+use fmimic_edge::robot::{Robot, StdioRobot, Variant, perceived_properties};
 use fmimic_shared::model::RunReport;
 
 use crate::env;
@@ -78,12 +77,14 @@ pub fn run_on(
         ..ExecutorParams::default()
     };
     let run_id = format!("{}-{}-{}", robot.name(), run.task, run.seed);
+    let perceived = perceived_properties(robot)
+        .with_context(|| format!("perceiving the objects of {} seed {}", run.task, run.seed))?;
     let inputs = RunInputs {
         instruction: &run.instruction,
         source,
         reasoner: &reasoner,
         embedder: None,
-        perceived_properties: &BTreeMap::new(),
+        perceived_properties: &perceived,
         run_id: &run_id,
     };
     let result = run_task(robot, inputs, &params)?;

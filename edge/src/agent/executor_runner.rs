@@ -16,7 +16,7 @@ use super::{SkillCache, TaskRunner};
 use crate::executor::{
     ExecutorError, ExecutorParams, RunInputs, SkillRecord, SkillSource, run_task,
 };
-use crate::robot::Robot;
+use crate::robot::{Robot, perceived_properties};
 
 impl SkillSource for SkillCache {
     fn skills(&self) -> Result<Vec<SkillRecord>, ExecutorError> {
@@ -121,12 +121,32 @@ impl TaskRunner for ExecutorRunner {
             seed: self.params.seed.wrapping_add(n),
             ..self.params
         };
+        let robot_name = robot.name().to_owned();
+        let failure = |reason: String| RunReport {
+            schema_version: SCHEMA_VERSION,
+            run_id: run_id.clone(),
+            robot: robot_name.clone(),
+            task_text: instruction.chars().take(500).collect(),
+            started_unix_ms,
+            duration_s: 0.0,
+            outcome: RunOutcome::Failure {
+                reason: reason.chars().take(2000).collect(),
+            },
+            subtasks: Vec::new(),
+            step_timings_s: BTreeMap::new(),
+            log: None,
+        };
+        // P_o of the objects present, from perception (none from a bridge that predates it).
+        let perceived = match perceived_properties(robot) {
+            Ok(p) => p,
+            Err(e) => return failure(format!("perceiving the objects: {e}")),
+        };
         let inputs = RunInputs {
             instruction,
             source: cache,
             reasoner: self.reasoner.as_ref(),
             embedder: self.embedder.as_deref(),
-            perceived_properties: &BTreeMap::new(),
+            perceived_properties: &perceived,
             run_id: &run_id,
         };
         let mut report = match run_task(robot, inputs, &params) {
@@ -134,20 +154,7 @@ impl TaskRunner for ExecutorRunner {
                 self.keep_log(&result.report, &result.log_mcap);
                 result.report
             }
-            Err(e) => RunReport {
-                schema_version: SCHEMA_VERSION,
-                run_id: run_id.clone(),
-                robot: robot.name().to_owned(),
-                task_text: instruction.chars().take(500).collect(),
-                started_unix_ms,
-                duration_s: 0.0,
-                outcome: RunOutcome::Failure {
-                    reason: e.to_string().chars().take(2000).collect(),
-                },
-                subtasks: Vec::new(),
-                step_timings_s: BTreeMap::new(),
-                log: None,
-            },
+            Err(e) => failure(e.to_string()),
         };
         if self.query_success && report.outcome == RunOutcome::Success {
             match robot.query_success() {

@@ -8,6 +8,9 @@ use parry3d::shape::Cuboid;
 
 use crate::adapter::SceneObject;
 
+/// The table's name, as a scene's shapes name its slab.
+pub const TABLE: &str = "table";
+
 /// A box in the world frame.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SceneShape {
@@ -70,10 +73,12 @@ impl GripperGeometry {
 }
 
 /// The objects of the scene whose properties (bounding boxes) are known, as boxes; and the
-/// table top (z = `table_z_m`) as a slab below it.
+/// table top (z = `table_z_m`) as a slab below it, in place of a perceived `table` object's box
+/// (tilted by perception noise, that box stands a few millimetres above the top at its edges).
 pub fn scene_shapes(scene: &[SceneObject], table_z_m: Option<f64>) -> Vec<SceneShape> {
     let mut shapes: Vec<SceneShape> = scene
         .iter()
+        .filter(|o| !(table_z_m.is_some() && o.name == TABLE))
         .filter_map(|o| {
             o.properties.as_ref().map(|p| SceneShape {
                 name: o.name.clone(),
@@ -88,7 +93,7 @@ pub fn scene_shapes(scene: &[SceneObject], table_z_m: Option<f64>) -> Vec<SceneS
         .collect();
     if let Some(z) = table_z_m {
         shapes.push(SceneShape {
-            name: "table".into(),
+            name: TABLE.into(),
             world_from_box: Translation3::from(Vector3::new(0.0, 0.0, z - 0.05)).into(),
             half_extents_m: [5.0, 5.0, 0.05],
         });
@@ -213,5 +218,27 @@ mod tests {
             ["table"]
         );
         assert!(gripper_collisions(&g, &down(0.0, 0.0, 0.02), 0.08, &shapes).is_empty());
+    }
+
+    #[test]
+    fn a_perceived_table_is_the_slab_alone() {
+        // Perceived 0.3° off level, the table's box would stand 2 mm above its top at its edge.
+        let table = SceneObject {
+            name: TABLE.into(),
+            world_from_object: Isometry3::rotation(Vector3::new(0.005, 0.0, 0.0)),
+            properties: Some(fmimic_shared::model::ObjectProperties {
+                name: TABLE.into(),
+                category: TABLE.into(),
+                bbox_size_m: [0.9, 1.2, 0.04],
+                object_from_bbox: Isometry3::translation(0.0, 0.0, -0.02),
+                mesh: None,
+            }),
+            symmetry_turn_rad: 0.0,
+        };
+        let shapes = scene_shapes(std::slice::from_ref(&table), Some(0.0));
+        assert_eq!(shapes.len(), 1);
+        assert_eq!(shapes[0].half_extents_m, [5.0, 5.0, 0.05]);
+        // Without a slab the perceived box is all there is of the table.
+        assert_eq!(scene_shapes(&[table], None).len(), 1);
     }
 }

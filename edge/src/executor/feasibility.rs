@@ -16,7 +16,9 @@ use std::collections::BTreeSet;
 
 use nalgebra::Isometry3;
 
-use super::collision_shapes::{GripperGeometry, SceneShape, box_collisions, gripper_collisions};
+use super::collision_shapes::{
+    GripperGeometry, SceneShape, TABLE, box_collisions, gripper_collisions,
+};
 use crate::adapter::RobotStep;
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -149,7 +151,7 @@ pub fn feasibility_carrying(
         obstacles
             .iter()
             .copied()
-            .filter(|s| s.name != c.shape.name && s.name != "table")
+            .filter(|s| s.name != c.shape.name && s.name != TABLE)
             .filter(|s| !structure.contains(&s.name.as_str()))
             .collect()
     };

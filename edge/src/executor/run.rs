@@ -433,7 +433,10 @@ impl Run<'_> {
         let skills = self.inputs.source.skills()?;
         let plans = self.inputs.source.plans()?;
         let first = self.observe("plan")?;
-        let scene = scene_from_observation(&first, self.inputs.perceived_properties)?;
+        // Planning and retrieval see the objects' presence only: retrieval's shape similarity
+        // on perceived boxes preferred "grasp the brush" for "brush the pan" (the grasp's brush
+        // matched its box exactly, the skill's pan less so) over the text score's choice.
+        let scene = scene_from_observation(&first, &BTreeMap::new())?;
         let plan = {
             let _t = timed(self.timings, "plan");
             high_level_plan(
@@ -473,14 +476,19 @@ impl Run<'_> {
                 }),
             );
         }
-        // Object properties: perceived where known, else those of the retrieved skills' objects.
-        let mut properties = self.inputs.perceived_properties.clone();
+        // Object properties: those of the retrieved skills' objects, which their programs and
+        // keypoint frames were learned with; perceived ones for the other objects present
+        // (obstacles to the gripper and to what it puts down).
+        let mut properties: BTreeMap<String, ObjectProperties> = BTreeMap::new();
         for r in &retrieved {
             for o in [&r.skill.content.master, &r.skill.content.slave] {
                 properties
                     .entry(o.name.clone())
                     .or_insert_with(|| o.clone());
             }
+        }
+        for (name, p) in self.inputs.perceived_properties {
+            properties.entry(name.clone()).or_insert_with(|| p.clone());
         }
         let result = self.execute_all(&plan.subtasks, &retrieved, &properties);
         // Subtasks never reached are reported as not run.
