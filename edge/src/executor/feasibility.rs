@@ -359,4 +359,87 @@ mod tests {
         );
         assert_eq!(rank(&[f, free]), [1, 0]);
     }
+
+    /// A lid held 3 cm below the TCP, over a saucepan whose box reaches out along +x to the
+    /// end of its handle (x ≤ 0.205, z ≤ 0.07).
+    fn lid_over_saucepan() -> (Isometry3<f64>, SceneShape, Carried) {
+        let start = down(0.0, 0.0, 0.12);
+        let saucepan = SceneShape {
+            name: "saucepan".into(),
+            world_from_box: Isometry3::translation(0.06, 0.0, 0.035),
+            half_extents_m: [0.145, 0.085, 0.035],
+        };
+        let lid = Carried {
+            shape: SceneShape {
+                name: "lid".into(),
+                world_from_box: Isometry3::translation(0.0, 0.0, 0.09),
+                half_extents_m: [0.09, 0.09, 0.018],
+            },
+            gripper_from_box: Some(Isometry3::translation(0.0, 0.0, 0.03)),
+        };
+        (start, saucepan, lid)
+    }
+
+    /// Up over to `x`, down to 7 cm, open the fingers.
+    fn put_down_at(x: f64) -> Vec<RobotStep> {
+        vec![
+            move_to(down(x, 0.0, 0.12)),
+            move_to(down(x, 0.0, 0.07)),
+            RobotStep::SetGripper {
+                width_m: 0.08,
+                max_force_n: 20.0,
+            },
+        ]
+    }
+
+    #[test]
+    fn a_lid_released_over_the_saucepans_handle_is_infeasible_and_beside_it_feasible() {
+        let (start, saucepan, lid) = lid_over_saucepan();
+        let params = FeasibilityParams {
+            initial_width_m: 0.02,
+            ..FeasibilityParams::default()
+        };
+        let excluded = BTreeSet::from(["lid".to_owned()]);
+        let shapes = [saucepan];
+        let on_handle = put_down_at(0.25);
+        let beside = put_down_at(-0.3);
+        let f_on =
+            feasibility_carrying(&start, &on_handle, &shapes, &excluded, Some(&lid), &params);
+        assert_eq!(f_on.collisions, 1, "{f_on:?}");
+        assert!(f_on.fraction < 1.0);
+        let problem = f_on.first_problem.as_deref().unwrap_or_default();
+        assert!(
+            problem.contains("lid would be put down on saucepan"),
+            "{problem}"
+        );
+        let f_beside =
+            feasibility_carrying(&start, &beside, &shapes, &excluded, Some(&lid), &params);
+        assert_eq!(f_beside.fraction, 1.0, "{f_beside:?}");
+        assert_eq!(rank(&[f_on, f_beside]), [1, 0]);
+        // The gripper itself clears the handle: without the carried lid both are free.
+        let f = feasibility(&start, &on_handle, &shapes, &excluded, &params);
+        assert_eq!(f.fraction, 1.0, "{f:?}");
+    }
+
+    #[test]
+    fn a_carried_object_is_free_of_what_it_stood_in_when_taken() {
+        // The lid taken from inside the pan's box (its structure) may be put down there again.
+        let (start, saucepan, mut lid) = lid_over_saucepan();
+        lid.shape.world_from_box = Isometry3::translation(0.0, 0.0, 0.05);
+        lid.gripper_from_box = Some(Isometry3::translation(0.0, 0.0, 0.07));
+        let params = FeasibilityParams {
+            initial_width_m: 0.02,
+            ..FeasibilityParams::default()
+        };
+        let excluded = BTreeSet::from(["lid".to_owned()]);
+        let f = feasibility_carrying(
+            &start,
+            &put_down_at(0.25),
+            &[saucepan],
+            &excluded,
+            Some(&lid),
+            &params,
+        );
+        assert_eq!(f.collisions, 0, "{f:?}");
+    }
 }

@@ -253,4 +253,33 @@ mod tests {
             (a.world_from_object.translation.vector - expected.translation.vector).norm() < 1e-12
         );
     }
+
+    #[test]
+    fn symmetry_turns_are_every_kth_turn_of_each_named_object_alone() {
+        let object = |name: &str| SceneObject {
+            name: name.into(),
+            world_from_object: Isometry3::translation(0.1, 0.0, 0.0),
+            properties: Some(props([0.18, 0.18, 0.036], 0.015)),
+            symmetry_turn_rad: 0.0,
+        };
+        let scene = vec![object("lid"), object("saucepan")];
+        // An object not in the scene gives none.
+        let names = ["ghost".to_owned(), "lid".to_owned()];
+        let v = symmetry_turn_variants(&scene, &names, 4, 100);
+        assert_eq!(v.len(), 3);
+        for (k, variant) in v.iter().enumerate() {
+            let turn = std::f64::consts::FRAC_PI_2 * (k + 1) as f64;
+            assert!((variant.symmetry_turns["lid"] - turn).abs() < 1e-12);
+            assert_eq!(variant.symmetry_turns.len(), 1);
+            assert!(variant.object_from_variant.is_empty());
+            let lid = variant.scene.iter().find(|o| o.name == "lid").unwrap();
+            let pan = variant.scene.iter().find(|o| o.name == "saucepan").unwrap();
+            assert!((lid.symmetry_turn_rad - turn).abs() < 1e-12);
+            assert_eq!(pan.symmetry_turn_rad, 0.0);
+            // The pose stays as perceived: the adapter turns the canonical frame.
+            assert_eq!(lid.world_from_object, scene[0].world_from_object);
+        }
+        assert_eq!(symmetry_turn_variants(&scene, &names, 4, 2).len(), 2);
+        assert!(symmetry_turn_variants(&scene, &names, 1, 100).is_empty());
+    }
 }
