@@ -5,12 +5,20 @@
 //! workspace, its step is within the speed/time limits, and the gripper's boxes hit none of
 //! the scene's boxes — except the objects the skill is meant to touch (the grasped or held
 //! object, the manipulation's target).
+//!
+//! An object the candidate carries is checked where it is put down: at each opening of the
+//! fingers that lets it go, its box (shrunk by `PLACE_MARGIN_M` a side, so that boxes touching
+//! at a face do not count) must hit no other object's box — except the skill's own objects and
+//! those it already overlapped when it was taken (its structure: the cabinet a drawer slides in,
+//! the beads inside a cup). A lid put down on the saucepan's handle is refused there.
 
 use std::collections::BTreeSet;
 
 use nalgebra::Isometry3;
 
-use super::collision_shapes::{GripperGeometry, SceneShape, gripper_collisions};
+use super::collision_shapes::{
+    GripperGeometry, SceneShape, TABLE, box_collisions, gripper_collisions,
+};
 use crate::adapter::RobotStep;
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -70,6 +78,23 @@ impl Feasibility {
     }
 }
 
+/// Boxes touching at a face, or a box's looseness around its object, are no collision of a
+/// carried object: its box is shrunk by this a side (m).
+pub const PLACE_MARGIN_M: f64 = 0.005;
+
+/// Finger commands closer than this to the present opening neither grasp nor release (m).
+const WIDTH_EPS_M: f64 = 0.001;
+
+/// An object a candidate carries.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Carried {
+    /// Its box in the world where it is taken (as perceived before the grasp).
+    pub shape: SceneShape,
+    /// Where the gripper holds the box when the candidate starts with it held; `None`: taken
+    /// at the candidate's first closing of the fingers, from the pose the gripper stands at.
+    pub gripper_from_box: Option<Isometry3<f64>>,
+}
+
 /// Feasibility of `steps` started from `start` (the gripper's present pose), with `excluded`
 /// object names not counted as collisions.
 pub fn feasibility(
@@ -77,6 +102,22 @@ pub fn feasibility(
     steps: &[RobotStep],
     shapes: &[SceneShape],
     excluded: &BTreeSet<String>,
+    params: &FeasibilityParams,
+) -> Feasibility {
+    feasibility_carrying(start, steps, shapes, excluded, None, params)
+}
+
+fn shrunk(h: &[f64; 3]) -> [f64; 3] {
+    h.map(|x| (x - PLACE_MARGIN_M).max(0.1 * x))
+}
+
+/// [`feasibility`], with `carried` checked where it is put down (module docs).
+pub fn feasibility_carrying(
+    start: &Isometry3<f64>,
+    steps: &[RobotStep],
+    shapes: &[SceneShape],
+    excluded: &BTreeSet<String>,
+    carried: Option<&Carried>,
     params: &FeasibilityParams,
 ) -> Feasibility {
     let obstacles: Vec<&SceneShape> = shapes
@@ -99,9 +140,59 @@ pub fn feasibility(
     };
     let mut width = params.initial_width_m;
     let mut from = *start;
+    // The carried object's obstacles (not the skill's objects, not the table, not its own
+    // structure), and where the gripper holds its box while it is carried.
+    let carried_obstacles = |world_from_box: &Isometry3<f64>, c: &Carried| -> Vec<&SceneShape> {
+        let structure = box_collisions(
+            world_from_box,
+            &shrunk(&c.shape.half_extents_m),
+            obstacles.iter().copied(),
+        );
+        obstacles
+            .iter()
+            .copied()
+            .filter(|s| s.name != c.shape.name && s.name != TABLE)
+            .filter(|s| !structure.contains(&s.name.as_str()))
+            .collect()
+    };
+    let mut carrying: Option<(Isometry3<f64>, Vec<&SceneShape>)> = carried.and_then(|c| {
+        c.gripper_from_box
+            .map(|g| (g, carried_obstacles(&(start * g), c)))
+    });
     for step in steps {
         let (to, label) = match step {
             RobotStep::SetGripper { width_m, .. } => {
+                if let Some(c) = carried {
+                    if *width_m < width - WIDTH_EPS_M && carrying.is_none() {
+                        // Taken here: the box stays where the gripper found it.
+                        carrying = Some((
+                            from.inverse() * c.shape.world_from_box,
+                            carried_obstacles(&c.shape.world_from_box, c),
+                        ));
+                    } else if *width_m > width + WIDTH_EPS_M
+                        && let Some((gripper_from_box, around)) = carrying.take()
+                    {
+                        // Let go here: it must not be put down on another object.
+                        f.samples += 1;
+                        let hits = box_collisions(
+                            &(from * gripper_from_box),
+                            &shrunk(&c.shape.half_extents_m),
+                            around,
+                        );
+                        if !hits.is_empty() {
+                            f.collisions += 1;
+                            bad += 1;
+                            note(
+                                &mut f,
+                                format!(
+                                    "release: the carried {} would be put down on {}",
+                                    c.shape.name,
+                                    hits.join(", ")
+                                ),
+                            );
+                        }
+                    }
+                }
                 width = *width_m;
                 continue;
             }
@@ -267,5 +358,88 @@ mod tests {
             &params,
         );
         assert_eq!(rank(&[f, free]), [1, 0]);
+    }
+
+    /// A lid held 3 cm below the TCP, over a saucepan whose box reaches out along +x to the
+    /// end of its handle (x ≤ 0.205, z ≤ 0.07).
+    fn lid_over_saucepan() -> (Isometry3<f64>, SceneShape, Carried) {
+        let start = down(0.0, 0.0, 0.12);
+        let saucepan = SceneShape {
+            name: "saucepan".into(),
+            world_from_box: Isometry3::translation(0.06, 0.0, 0.035),
+            half_extents_m: [0.145, 0.085, 0.035],
+        };
+        let lid = Carried {
+            shape: SceneShape {
+                name: "lid".into(),
+                world_from_box: Isometry3::translation(0.0, 0.0, 0.09),
+                half_extents_m: [0.09, 0.09, 0.018],
+            },
+            gripper_from_box: Some(Isometry3::translation(0.0, 0.0, 0.03)),
+        };
+        (start, saucepan, lid)
+    }
+
+    /// Up over to `x`, down to 7 cm, open the fingers.
+    fn put_down_at(x: f64) -> Vec<RobotStep> {
+        vec![
+            move_to(down(x, 0.0, 0.12)),
+            move_to(down(x, 0.0, 0.07)),
+            RobotStep::SetGripper {
+                width_m: 0.08,
+                max_force_n: 20.0,
+            },
+        ]
+    }
+
+    #[test]
+    fn a_lid_released_over_the_saucepans_handle_is_infeasible_and_beside_it_feasible() {
+        let (start, saucepan, lid) = lid_over_saucepan();
+        let params = FeasibilityParams {
+            initial_width_m: 0.02,
+            ..FeasibilityParams::default()
+        };
+        let excluded = BTreeSet::from(["lid".to_owned()]);
+        let shapes = [saucepan];
+        let on_handle = put_down_at(0.25);
+        let beside = put_down_at(-0.3);
+        let f_on =
+            feasibility_carrying(&start, &on_handle, &shapes, &excluded, Some(&lid), &params);
+        assert_eq!(f_on.collisions, 1, "{f_on:?}");
+        assert!(f_on.fraction < 1.0);
+        let problem = f_on.first_problem.as_deref().unwrap_or_default();
+        assert!(
+            problem.contains("lid would be put down on saucepan"),
+            "{problem}"
+        );
+        let f_beside =
+            feasibility_carrying(&start, &beside, &shapes, &excluded, Some(&lid), &params);
+        assert_eq!(f_beside.fraction, 1.0, "{f_beside:?}");
+        assert_eq!(rank(&[f_on, f_beside]), [1, 0]);
+        // The gripper itself clears the handle: without the carried lid both are free.
+        let f = feasibility(&start, &on_handle, &shapes, &excluded, &params);
+        assert_eq!(f.fraction, 1.0, "{f:?}");
+    }
+
+    #[test]
+    fn a_carried_object_is_free_of_what_it_stood_in_when_taken() {
+        // The lid taken from inside the pan's box (its structure) may be put down there again.
+        let (start, saucepan, mut lid) = lid_over_saucepan();
+        lid.shape.world_from_box = Isometry3::translation(0.0, 0.0, 0.05);
+        lid.gripper_from_box = Some(Isometry3::translation(0.0, 0.0, 0.07));
+        let params = FeasibilityParams {
+            initial_width_m: 0.02,
+            ..FeasibilityParams::default()
+        };
+        let excluded = BTreeSet::from(["lid".to_owned()]);
+        let f = feasibility_carrying(
+            &start,
+            &put_down_at(0.25),
+            &[saucepan],
+            &excluded,
+            Some(&lid),
+            &params,
+        );
+        assert_eq!(f.collisions, 0, "{f:?}");
     }
 }
