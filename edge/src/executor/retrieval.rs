@@ -3,7 +3,10 @@
 //! (the text encoder when one is given, else BM25); (II) semantic constraint filtering — the
 //! reasoner keeps the N_Φ whose Φ_s fit; (III) visual matching — of those, the skill whose
 //! master and slave objects are most similar to the perceived ones (here: shape descriptors of
-//! the objects' bounding boxes and meshes, standing in for CLIP image similarity).
+//! the objects' bounding boxes and meshes, standing in for CLIP image similarity). Skills that
+//! tie on all three (the same subtask text on the same objects, learned for two tasks: "grasp
+//! the brush" of a sweep and of a spread) go to the one learned for the task asked for, by the
+//! similarity of its task text to the instruction.
 
 use std::collections::BTreeMap;
 
@@ -95,6 +98,7 @@ fn usable(skills: &[SkillRecord]) -> Vec<&SkillRecord> {
 /// The three-step retrieval of a skill for `subtask` in `scene`.
 pub fn retrieve_skill(
     subtask: &str,
+    instruction: &str,
     scene: &[SceneObject],
     skills: &[SkillRecord],
     embedder: Option<&dyn TextEmbedder>,
@@ -159,7 +163,7 @@ pub fn retrieve_skill(
     // (III) object similarity: the skill's objects must be in the scene; the most similar wins
     // (ties keep the semantic filter's order). Objects without perceived properties match
     // fully: only their presence is known.
-    let mut best: Option<(usize, f64)> = None;
+    let mut tied: Vec<(usize, f64)> = Vec::new();
     let mut present = 0;
     for &i in &kept {
         let c = &pool[i].content;
@@ -187,10 +191,35 @@ pub fn retrieve_skill(
         } else {
             sims.iter().sum::<f64>() / sims.len() as f64
         };
-        if best.is_none_or(|(_, b)| sim > b + 1e-12) {
-            best = Some((i, sim));
+        match tied.first() {
+            Some(&(_, b)) if sim > b + 1e-12 => tied = vec![(i, sim)],
+            Some(&(_, b)) if sim >= b - 1e-12 => tied.push((i, sim)),
+            Some(_) => {}
+            None => tied.push((i, sim)),
         }
     }
+    // Ties: the skill learned for the task asked for (ties again keep the filter's order).
+    let best = if tied.len() > 1 {
+        let tasks: Vec<&str> = tied
+            .iter()
+            .map(|&(i, _)| pool[i].content.task_text.as_str())
+            .collect();
+        let by_task = text_scores(instruction, &tasks, embedder).map_err(|source| {
+            ExecutorError::TextSimilarity {
+                subtask: subtask.to_owned(),
+                source,
+            }
+        })?;
+        let mut pick = 0;
+        for k in 1..tied.len() {
+            if by_task[k] > by_task[pick] + 1e-12 {
+                pick = k;
+            }
+        }
+        tied.get(pick).copied()
+    } else {
+        tied.first().copied()
+    };
     let (i, sim) = best.ok_or_else(|| {
         no_skill(format!(
             "the objects of the {} skills kept by the semantic filter ({}) are not in the scene",

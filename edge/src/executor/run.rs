@@ -457,6 +457,7 @@ impl Run<'_> {
             for subtask in &plan.subtasks {
                 let r = retrieve_skill(
                     subtask,
+                    self.inputs.instruction,
                     &scene,
                     &skills,
                     self.inputs.embedder,
