@@ -209,6 +209,39 @@ pub(crate) mod test_support {
         }
     }
 
+    /// Runs a family's program `source` on `master` and `slave` with identity keypoint frames.
+    pub fn run_source(
+        source: &str,
+        family: &str,
+        master: ObjectProperties,
+        slave: ObjectProperties,
+        params: std::collections::BTreeMap<String, f64>,
+    ) -> Vec<Waypoint> {
+        use fmimic_shared::model::{ProgramLanguage, SkillProgram};
+        use fmimic_shared::program::{ProgramInputs, ProgramLimits, run_program};
+        let program = SkillProgram {
+            language: ProgramLanguage::Rhai,
+            source: source.to_owned(),
+            family: family.to_owned(),
+        };
+        let inputs = ProgramInputs {
+            master,
+            slave,
+            master_keypoint: Isometry3::identity(),
+            slave_keypoint: Isometry3::identity(),
+            params,
+        };
+        run_program(&program, &inputs, &ProgramLimits::default())
+            .unwrap_or_else(|e| panic!("{e}\n{source}"))
+    }
+
+    /// The waypoints' positions.
+    pub fn positions_of(w: &[Waypoint]) -> Vec<Point3<f64>> {
+        w.iter()
+            .map(|w| Point3::from(w.master_keypoint_from_slave_keypoint.translation.vector))
+            .collect()
+    }
+
     pub fn waypoints(poses: &[Isometry3<f64>], dt: f64) -> Vec<Waypoint> {
         poses
             .iter()

@@ -264,10 +264,9 @@ pub(super) fn fit(demos: &[DemoPath<'_>]) -> Option<FamilyFit> {
 
 #[cfg(test)]
 mod tests {
-    use super::super::test_support::{props, waypoints};
+    use super::super::test_support::{positions_of, props, run_source, waypoints};
     use super::*;
-    use fmimic_shared::model::{ProgramLanguage, SkillProgram, Waypoint};
-    use fmimic_shared::program::{ProgramInputs, ProgramLimits, run_program};
+    use fmimic_shared::model::Waypoint;
     use nalgebra::Isometry3;
     use std::collections::BTreeMap;
 
@@ -290,26 +289,17 @@ mod tests {
     }
 
     fn run(source: &str, params: BTreeMap<String, f64>) -> Vec<Waypoint> {
-        let program = SkillProgram {
-            language: ProgramLanguage::Rhai,
-            source: source.to_owned(),
-            family: "stroke".into(),
-        };
-        let inputs = ProgramInputs {
-            master: props("dustpan_area", [0.08, 0.16, 0.001]),
-            slave: props("brush", [0.07, 0.024, 0.05]),
-            master_keypoint: Isometry3::identity(),
-            slave_keypoint: Isometry3::identity(),
+        run_source(
+            source,
+            "stroke",
+            props("dustpan_area", [0.08, 0.16, 0.001]),
+            props("brush", [0.07, 0.024, 0.05]),
             params,
-        };
-        run_program(&program, &inputs, &ProgramLimits::default())
-            .unwrap_or_else(|e| panic!("{e}\n{source}"))
+        )
     }
 
     fn positions(w: &[Waypoint]) -> Vec<Point3<f64>> {
-        w.iter()
-            .map(|w| Point3::from(w.master_keypoint_from_slave_keypoint.translation.vector))
-            .collect()
+        positions_of(w)
     }
 
     #[test]

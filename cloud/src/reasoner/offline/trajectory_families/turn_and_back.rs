@@ -293,10 +293,9 @@ pub(super) fn fit(demos: &[DemoPath<'_>]) -> Option<FamilyFit> {
 
 #[cfg(test)]
 mod tests {
-    use super::super::test_support::{props, waypoints};
+    use super::super::test_support::{positions_of, props, run_source, waypoints};
     use super::*;
-    use fmimic_shared::model::{ProgramLanguage, SkillProgram, Waypoint};
-    use fmimic_shared::program::{ProgramInputs, ProgramLimits, run_program};
+    use fmimic_shared::model::Waypoint;
     use std::collections::BTreeMap;
 
     /// A pour as the master keypoint frame sees it: up 10 cm onto the start `start`, a turn
@@ -338,25 +337,17 @@ mod tests {
     }
 
     fn run(source: &str, params: BTreeMap<String, f64>) -> Vec<Waypoint> {
-        let program = SkillProgram {
-            language: ProgramLanguage::Rhai,
-            source: source.to_owned(),
-            family: "turn_and_back".into(),
-        };
-        let inputs = ProgramInputs {
-            master: props("cup", [0.1, 0.1, 0.065]),
-            slave: props("cup", [0.06, 0.06, 0.08]),
-            master_keypoint: Isometry3::identity(),
-            slave_keypoint: Isometry3::identity(),
+        run_source(
+            source,
+            "turn_and_back",
+            props("cup", [0.1, 0.1, 0.065]),
+            props("cup", [0.06, 0.06, 0.08]),
             params,
-        };
-        run_program(&program, &inputs, &ProgramLimits::default()).unwrap()
+        )
     }
 
     fn positions(w: &[Waypoint]) -> Vec<Point3<f64>> {
-        w.iter()
-            .map(|w| Point3::from(w.master_keypoint_from_slave_keypoint.translation.vector))
-            .collect()
+        positions_of(w)
     }
 
     #[test]
