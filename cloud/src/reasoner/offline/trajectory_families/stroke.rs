@@ -12,7 +12,7 @@
 //!
 //! The frame: d is the demos' mean chord from the put-down to the end of the push, n the mean
 //! lift across d, l = d × n across the lane. A demo's push ends where its path turns into the
-//! lift ([`ends`]).
+//! lift ([`Split`]).
 
 use nalgebra::{Point3, Vector3};
 
@@ -44,20 +44,35 @@ struct Stroke {
     lift_s: f64,
 }
 
-/// The put-down, the end of the push and the last point of a demo, with their times: the push
-/// ends at the corner of the path, its waypoint farthest from the chord from the first to the
-/// last (the last, when none is `MIN_LIFT_M` off it: a push without a lift).
-fn ends(d: &DemoPath<'_>) -> Option<[(Point3<f64>, f64); 3]> {
-    let p = d.positions();
-    let last = p.len().checked_sub(1)?;
-    let (a, b) = (p[0], p[last]);
-    let off = |q: &Point3<f64>| super::distance_to_segment(q, &a, &b);
-    let e = (0..=last)
-        .max_by(|&i, &j| off(&p[i]).total_cmp(&off(&p[j])))
-        .filter(|&i| off(&p[i]) >= MIN_LIFT_M)
-        .unwrap_or(last);
-    let t = |i: usize| d.waypoints[i].t_s;
-    Some([(p[0], t(0)), (p[e], t(e)), (p[last], t(last))])
+/// A demo's path split at the end of its push.
+struct Split {
+    points: Vec<Point3<f64>>,
+    times: Vec<f64>,
+    /// The waypoint the push ends at: the corner of the path, its waypoint farthest from the
+    /// chord from the first to the last (the last, when none is `MIN_LIFT_M` off it: a push
+    /// without a lift).
+    end: usize,
+}
+
+impl Split {
+    fn of(d: &DemoPath<'_>) -> Option<Self> {
+        let points = d.positions();
+        let last = points.len().checked_sub(1)?;
+        let (a, b) = (points[0], points[last]);
+        let off = |q: &Point3<f64>| super::distance_to_segment(q, &a, &b);
+        let end = (0..=last)
+            .max_by(|&i, &j| off(&points[i]).total_cmp(&off(&points[j])))
+            .filter(|&i| off(&points[i]) >= MIN_LIFT_M)
+            .unwrap_or(last);
+        let times = d.waypoints.iter().map(|w| w.t_s).collect();
+        Some(Self { points, times, end })
+    }
+
+    /// The put-down, the end of the push and the last point.
+    fn ends(&self) -> [&Point3<f64>; 3] {
+        let p = &self.points;
+        [&p[0], &p[self.end], &p[p.len() - 1]]
+    }
 }
 
 /// A point of the stroke frame: `along` d, `across` l, `up` n.
@@ -111,10 +126,10 @@ pub(super) fn fit(demos: &[DemoPath<'_>]) -> Option<FamilyFit> {
         return None;
     }
     let r = constant_rotation(demos, MAX_ROTATION_SPREAD_RAD)?;
-    let all_ends: Vec<[(Point3<f64>, f64); 3]> = demos.iter().map(ends).collect::<Option<_>>()?;
-    // d: the mean chord of the pushes, each at least `MIN_STROKE_M` and along the approach.
+    let splits: Vec<Split> = demos.iter().map(Split::of).collect::<Option<_>>()?;
+    // d: the mean chord of the pushes, each at least `MIN_STROKE_M`.
     let mut chord = Vector3::zeros();
-    for [(p0, _), (p1, _), _] in &all_ends {
+    for [p0, p1, _] in splits.iter().map(Split::ends) {
         let c = p1 - p0;
         if c.norm() < MIN_STROKE_M {
             return None;
@@ -123,9 +138,10 @@ pub(super) fn fit(demos: &[DemoPath<'_>]) -> Option<FamilyFit> {
     }
     let d = chord.try_normalize(1e-9)?;
     // n: the mean lift across d; without a lift, the master keypoint frame's x across d.
-    let lift: Vector3<f64> = all_ends
+    let lift: Vector3<f64> = splits
         .iter()
-        .map(|[_, (p1, _), (p2, _)]| {
+        .map(|s| {
+            let [_, p1, p2] = s.ends();
             let v = p2 - p1;
             v - d * d.dot(&v)
         })
@@ -135,22 +151,18 @@ pub(super) fn fit(demos: &[DemoPath<'_>]) -> Option<FamilyFit> {
         .or_else(|| (Vector3::x() - d * d.x).try_normalize(1e-6))?;
     let l = d.cross(&n);
     let frame = [d, l, n];
-    let strokes: Vec<Stroke> = demos
+    let strokes: Vec<Stroke> = splits
         .iter()
-        .zip(&all_ends)
-        .map(|(demo, [(p0, t0), (p1, t1), (p2, t2)])| {
+        .map(|s| {
             let c = |p: &Point3<f64>, k: usize| p.coords.dot(&frame[k]);
-            let pushed = demo.positions();
-            let e = pushed
-                .iter()
-                .position(|q| (q - p1).norm() < 1e-12)
-                .unwrap_or(0);
+            let [p0, p1, p2] = s.ends();
+            let (t0, t1, t2) = (s.times[0], s.times[s.end], s.times[s.times.len() - 1]);
             Stroke {
                 start: c(p0, 0),
                 end: c(p1, 0),
                 lane: c(p0, 1),
                 drift: c(p1, 1) - c(p0, 1),
-                height: mean(pushed[..=e].iter().map(|q| c(q, 2))),
+                height: mean(s.points[..=s.end].iter().map(|q| c(q, 2))),
                 lift: c(p2, 2) - c(p1, 2),
                 lift_along: c(p2, 0) - c(p1, 0),
                 push_s: t1 - t0,
