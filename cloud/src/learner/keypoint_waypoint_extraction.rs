@@ -178,6 +178,75 @@ fn frames_between(
         .map(|(f, p)| (*f, p))
 }
 
+/// The longest tracker slip [`without_slips`] drops (frames).
+const MAX_SLIP_FRAMES: usize = 3;
+/// A slip leaves the path by more than this (m) …
+const SLIP_M: f64 = 0.03;
+/// … and more than this many times the distance between the poses around it; or it turns
+/// more than `SLIP_RAD` from both while they are within half of it of each other.
+const SLIP_RATIO: f64 = 2.0;
+const SLIP_RAD: f64 = 0.5;
+
+/// The slave keypoint's poses in the master keypoint frame without tracker slips: a run of at
+/// most [`MAX_SLIP_FRAMES`] poses that jumps off the path and back — farther than [`SLIP_M`]
+/// and [`SLIP_RATIO`] times the distance between the poses before and after it from the chord
+/// between them, or turned more than [`SLIP_RAD`] from both while they agree — is a refit of
+/// the tracker (a tool half hidden by the hand, fitted elsewhere for a frame), not a motion:
+/// a tool pushed over a surface moves smoothly. Such runs are dropped before the waypoints are
+/// compressed (paper "Keypoint-waypoint extraction": χ from the tracked ξ_O).
+pub fn without_slips(poses: Vec<TimedPose>) -> Vec<TimedPose> {
+    let n = poses.len();
+    let mut slip = vec![false; n];
+    let mut i = 1;
+    while i + 1 < n {
+        let found = (1..=MAX_SLIP_FRAMES).find(|&k| {
+            let (a, b) = (i - 1, i + k);
+            if b >= n {
+                return false;
+            }
+            let (pa, pb) = (
+                Point3::from(poses[a].pose.translation.vector),
+                Point3::from(poses[b].pose.translation.vector),
+            );
+            let chord = (pb - pa).norm();
+            let (ra, rb) = (poses[a].pose.rotation, poses[b].pose.rotation);
+            (i..b).all(|j| {
+                let p = Point3::from(poses[j].pose.translation.vector);
+                let off = distance_to_chord(&p, &pa, &pb);
+                let r = poses[j].pose.rotation;
+                let jumped = off > SLIP_M && off > SLIP_RATIO * chord;
+                let turned = ra.angle_to(&rb) < SLIP_RAD / 2.0
+                    && r.angle_to(&ra) > SLIP_RAD
+                    && r.angle_to(&rb) > SLIP_RAD;
+                jumped || turned
+            })
+        });
+        match found {
+            Some(k) => {
+                slip[i..i + k].iter_mut().for_each(|s| *s = true);
+                i += k + 1;
+            }
+            None => i += 1,
+        }
+    }
+    poses
+        .into_iter()
+        .zip(slip)
+        .filter_map(|(p, s)| (!s).then_some(p))
+        .collect()
+}
+
+/// The distance from `p` to the segment `a`–`b`.
+fn distance_to_chord(p: &Point3<f64>, a: &Point3<f64>, b: &Point3<f64>) -> f64 {
+    let ab = b - a;
+    let t = if ab.norm_squared() > 0.0 {
+        ((p - a).dot(&ab) / ab.norm_squared()).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    (p - (a + ab * t)).norm()
+}
+
 /// The share of a master's poses over a manipulation that must lie within `STILL_M` and
 /// `STILL_RAD` of one of them for it to be still.
 const STILL_SHARE: f64 = 0.8;
@@ -454,6 +523,7 @@ pub fn manipulation_waypoints(
             pose: (camera_from_master * master_keypoint).inverse() * p.pose * slave_keypoint,
         });
     }
+    let poses = without_slips(poses);
     if poses.len() < 2 {
         return Err(view.degenerate("fewer than two frames with both objects tracked"));
     }
@@ -481,6 +551,43 @@ mod tests {
                 })
                 .collect(),
         }
+    }
+
+    #[test]
+    fn a_tracker_slip_off_the_path_is_dropped_and_a_fast_smooth_motion_is_kept() {
+        let timed = |ps: &[Isometry3<f64>]| -> Vec<TimedPose> {
+            ps.iter()
+                .enumerate()
+                .map(|(i, p)| TimedPose {
+                    t_s: i as f64 * 0.1,
+                    pose: *p,
+                })
+                .collect()
+        };
+        // A push along z at 1 cm a frame; frame 6 jumps 15 cm across and frames 12–13 turn
+        // 80° about z and back.
+        let mut poses: Vec<Isometry3<f64>> = (0..20)
+            .map(|i| Isometry3::translation(0.0, 0.02, -0.1 + 0.01 * f64::from(i)))
+            .collect();
+        poses[6].translation.vector.y += 0.15;
+        for p in &mut poses[12..14] {
+            p.rotation = UnitQuaternion::from_euler_angles(0.0, 0.0, 1.4);
+        }
+        let kept = without_slips(timed(&poses));
+        let times: Vec<i64> = kept.iter().map(|p| (p.t_s * 10.0).round() as i64).collect();
+        let expected: Vec<i64> = (0..20).filter(|i| ![6, 12, 13].contains(i)).collect();
+        assert_eq!(times, expected);
+        // A fast smooth motion (6 cm a frame along a curve) and a steady turn stay whole.
+        let fast: Vec<Isometry3<f64>> = (0..20)
+            .map(|i| {
+                let a = f64::from(i) * 0.3;
+                Isometry3::from_parts(
+                    Translation3::new(0.2 * a.cos(), 0.2 * a.sin(), 0.0),
+                    UnitQuaternion::from_euler_angles(0.0, 0.0, a),
+                )
+            })
+            .collect();
+        assert_eq!(without_slips(timed(&fast)).len(), 20);
     }
 
     #[test]

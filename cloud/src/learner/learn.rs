@@ -158,6 +158,28 @@ fn releases(demo: &GroundedDemo, grasp_end: u32) -> bool {
     u64::from(grasp_end + gap) < demo.frames.saturating_sub(1)
 }
 
+/// Whether the demonstrator lets go of the tool of the manipulation `segment` after it: the
+/// grasp holding the tool ends, the recording goes on past it, and no other manipulation with
+/// the tool comes before.
+fn releases_tool(demo: &GroundedDemo, segment: &Segment) -> bool {
+    let grasp_end = demo
+        .segments
+        .iter()
+        .filter(|s| s.phase == Phase::Grasp && s.master == segment.slave)
+        .filter(|s| s.begin_frame <= segment.end_frame)
+        .map(|s| s.end_frame)
+        .max()
+        .unwrap_or(segment.end_frame);
+    // Another manipulation with the tool before the grasp ends comes first (a second stroke).
+    let used_again = demo.segments.iter().any(|s| {
+        s.phase == Phase::Manipulation
+            && s.slave == segment.slave
+            && s.begin_frame > segment.end_frame
+            && s.begin_frame <= grasp_end
+    });
+    !used_again && releases(demo, grasp_end)
+}
+
 /// The symmetric objects among a demo's models.
 fn symmetries(models: &BTreeMap<String, ObjectModel>) -> Vec<(String, Symmetry)> {
     models
@@ -263,25 +285,54 @@ fn learn_prepared(
     let sources: Vec<_> = demos.iter().map(|d| d.demo.source.clone()).collect();
     let mut skills: Vec<LearnedSkill> = Vec::new();
     let ex = &params.extraction;
+    // A manipulation done again within the task (the same text, phase and objects: the
+    // sweep's second stroke) is one skill, learned from every occurrence in every demo; its
+    // keypoint frames are the first occurrence's (one uniform set across the demos, paper
+    // "Keypoint-waypoint extraction").
+    let occurrence_of = repeated_manipulations(&first.demo.segments);
+    let mut skill_of_segment: BTreeMap<usize, usize> = BTreeMap::new();
 
     for (i, segment) in first.demo.segments.iter().enumerate() {
-        // (demo index, view) of every demo that has this segment.
-        let views: Vec<(usize, SegmentView<'_>)> = demos
-            .iter()
-            .enumerate()
-            .filter_map(|(d, input)| {
-                matched[d][i].map(|s| {
-                    (
-                        d,
-                        SegmentView {
-                            demo_index: d,
-                            demo: input.demo,
-                            segment: s,
-                        },
-                    )
+        if let Some(&k) = skill_of_segment.get(&occurrence_of[i])
+            && occurrence_of[i] != i
+        {
+            let mut again = skills[k].clone();
+            again.content.release_after = releases_tool(first.demo, segment);
+            again.skill_id = format!("{task_slug}.{}-{}", skills.len(), skill_slug(&segment.text));
+            skills.push(again);
+            continue;
+        }
+        // (demo index, view) of every demo that has this segment (or, for a repeated
+        // manipulation, any occurrence of it: the first occurrences first).
+        let occurrences: Vec<usize> = if occurrence_of[i] == i {
+            (i..first.demo.segments.len())
+                .filter(|&j| occurrence_of[j] == i)
+                .collect()
+        } else {
+            // A repeat whose occurrences together fit no program: its own.
+            vec![i]
+        };
+        let matched = &matched;
+        let views_of = |occurrences: &[usize]| -> Vec<(usize, SegmentView<'_>)> {
+            occurrences
+                .iter()
+                .flat_map(|&j| {
+                    demos.iter().enumerate().filter_map(move |(d, input)| {
+                        matched[d][j].map(|s| {
+                            (
+                                d,
+                                SegmentView {
+                                    demo_index: d,
+                                    demo: input.demo,
+                                    segment: s,
+                                },
+                            )
+                        })
+                    })
                 })
-            })
-            .collect();
+                .collect()
+        };
+        let views = views_of(&occurrences);
         let id = |text: &str, k: usize| format!("{task_slug}.{k}-{}", skill_slug(text));
         match segment.phase {
             Phase::Grasp => {
@@ -395,105 +446,109 @@ fn learn_prepared(
                 )?);
             }
             Phase::Manipulation => {
-                let (_, view0) = &views[0];
-                let model = |name: &str| {
-                    first
-                        .models
-                        .get(name)
-                        .ok_or_else(|| LearnError::MissingModel {
-                            demo: 0,
-                            object: name.to_owned(),
-                        })
+                let k = skills.len();
+                let learn_from =
+                    |views: &[(usize, SegmentView<'_>)]| -> Result<LearnedSkill, LearnError> {
+                        let (_, view0) = &views[0];
+                        let model = |name: &str| {
+                            first
+                                .models
+                                .get(name)
+                                .ok_or_else(|| LearnError::MissingModel {
+                                    demo: 0,
+                                    object: name.to_owned(),
+                                })
+                        };
+                        let (master_keypoint, slave_keypoint) = manipulation_keypoints(
+                            view0,
+                            &model(&segment.master)?.points_in_object.points,
+                            &model(&segment.slave)?.points_in_object.points,
+                            ex,
+                        )?;
+                        let mut interactions = Vec::new();
+                        for (_, view) in views {
+                            interactions.push(manipulation_waypoints(
+                                view,
+                                &master_keypoint,
+                                &slave_keypoint,
+                                ex,
+                            )?);
+                        }
+                        // The uniform ℱ of the first demo, turned about the axis of a symmetric master
+                        // or slave onto where each demo's motion went (`symmetric_turn`) …
+                        let half_turn = |name: &str| symmetric.get(name).and_then(lone_half_turn);
+                        let about_z = |name: &str| {
+                            half_turn(name).is_none()
+                                && symmetric.get(name).is_some_and(turns_about_z)
+                        };
+                        let interactions = align_to_first(
+                            interactions,
+                            about_z(&segment.master),
+                            about_z(&segment.slave),
+                        );
+                        // … or put on the copy of a master or slave that a half turn keeps (its own,
+                        // `symmetric_turn::lone_half_turn`, or one about its box's centre the tracker may
+                        // have fitted, `object_symmetry::model_yaw_copy`) where the motion says so.
+                        let copies = |name: &str| -> Vec<Option<Isometry3<f64>>> {
+                            views
+                                .iter()
+                                .map(|(d, _)| {
+                                    if about_z(name) {
+                                        return None;
+                                    }
+                                    half_turn(name).or_else(|| {
+                                        demos[*d]
+                                            .models
+                                            .get(name)
+                                            .and_then(|m| model_yaw_copy(&m.points_in_object))
+                                    })
+                                })
+                                .collect()
+                        };
+                        let interactions = align_copies(
+                            interactions,
+                            &copies(&segment.master),
+                            &copies(&segment.slave),
+                        );
+                        let mut demos_m = Vec::new();
+                        for ((d, _), interaction) in views.iter().zip(interactions) {
+                            demos_m.push(ManipulationDemo {
+                                interaction,
+                                master: objects.get(*d, &segment.master, first.hand)?,
+                                slave: objects.get(*d, &segment.slave, first.hand)?,
+                            });
+                        }
+                        let meshes = objects.meshes_of(&[&demos_m[0].master, &demos_m[0].slave]);
+                        // A sweep's goal: every small object the demos' strokes gathered.
+                        let mut gathered: Vec<String> = views
+                            .iter()
+                            .flat_map(|(_, v)| v.segment.gathered.iter().cloned())
+                            .collect();
+                        gathered.sort();
+                        gathered.dedup();
+                        manipulation_skill(
+                            id(&segment.text, k),
+                            &segment.text,
+                            &task_text,
+                            &demos_m,
+                            reasoner,
+                            params,
+                            &sources,
+                            releases_tool(first.demo, segment),
+                            meshes,
+                            symmetries_of(&[&segment.master, &segment.slave]),
+                            gathered,
+                        )
+                    };
+                let skill = learn_from(&views)?;
+                let skill = if skill.content.program.is_none() && occurrences.len() > 1 {
+                    // The occurrences together fit no program: each is learned on its own.
+                    learn_from(&views_of(&[i]))?
+                } else {
+                    skill_of_segment.insert(i, k);
+                    skill
                 };
-                let (master_keypoint, slave_keypoint) = manipulation_keypoints(
-                    view0,
-                    &model(&segment.master)?.points_in_object.points,
-                    &model(&segment.slave)?.points_in_object.points,
-                    ex,
-                )?;
-                let mut interactions = Vec::new();
-                for (_, view) in &views {
-                    interactions.push(manipulation_waypoints(
-                        view,
-                        &master_keypoint,
-                        &slave_keypoint,
-                        ex,
-                    )?);
-                }
-                // The uniform ℱ of the first demo, turned about the axis of a symmetric master
-                // or slave onto where each demo's motion went (`symmetric_turn`) …
-                let half_turn = |name: &str| symmetric.get(name).and_then(lone_half_turn);
-                let about_z = |name: &str| {
-                    half_turn(name).is_none() && symmetric.get(name).is_some_and(turns_about_z)
-                };
-                let interactions = align_to_first(
-                    interactions,
-                    about_z(&segment.master),
-                    about_z(&segment.slave),
-                );
-                // … or put on the copy of a master or slave that a half turn keeps (its own,
-                // `symmetric_turn::lone_half_turn`, or one about its box's centre the tracker may
-                // have fitted, `object_symmetry::model_yaw_copy`) where the motion says so.
-                let copies = |name: &str| -> Vec<Option<Isometry3<f64>>> {
-                    views
-                        .iter()
-                        .map(|(d, _)| {
-                            if about_z(name) {
-                                return None;
-                            }
-                            half_turn(name).or_else(|| {
-                                demos[*d]
-                                    .models
-                                    .get(name)
-                                    .and_then(|m| model_yaw_copy(&m.points_in_object))
-                            })
-                        })
-                        .collect()
-                };
-                let interactions = align_copies(
-                    interactions,
-                    &copies(&segment.master),
-                    &copies(&segment.slave),
-                );
-                let mut demos_m = Vec::new();
-                for ((d, _), interaction) in views.iter().zip(interactions) {
-                    demos_m.push(ManipulationDemo {
-                        interaction,
-                        master: objects.get(*d, &segment.master, first.hand)?,
-                        slave: objects.get(*d, &segment.slave, first.hand)?,
-                    });
-                }
-                // The grasp holding the tool: does the demonstrator let go at the end?
-                let grasp_end = first
-                    .demo
-                    .segments
-                    .iter()
-                    .filter(|s| s.phase == Phase::Grasp && s.master == segment.slave)
-                    .filter(|s| s.begin_frame <= segment.end_frame)
-                    .map(|s| s.end_frame)
-                    .max()
-                    .unwrap_or(segment.end_frame);
-                let meshes = objects.meshes_of(&[&demos_m[0].master, &demos_m[0].slave]);
-                // A sweep's goal: every small object the demos' strokes gathered.
-                let mut gathered: Vec<String> = views
-                    .iter()
-                    .flat_map(|(_, v)| v.segment.gathered.iter().cloned())
-                    .collect();
-                gathered.sort();
-                gathered.dedup();
-                skills.push(manipulation_skill(
-                    id(&segment.text, skills.len()),
-                    &segment.text,
-                    &task_text,
-                    &demos_m,
-                    reasoner,
-                    params,
-                    &sources,
-                    releases(first.demo, grasp_end),
-                    meshes,
-                    symmetries_of(&[&segment.master, &segment.slave]),
-                    gathered,
-                )?);
+                skills.push(skill);
             }
         }
     }
@@ -525,6 +580,27 @@ fn learn_prepared(
         skills,
         timing_s: started.elapsed().as_secs_f64(),
     })
+}
+
+/// For each segment, the index of the first segment that is the same manipulation (the same
+/// text, phase, master and slave); a grasp or a first occurrence is its own.
+fn repeated_manipulations(segments: &[Segment]) -> Vec<usize> {
+    fn key(s: &Segment) -> (Phase, &str, &str, &str) {
+        (s.phase, &s.master, &s.slave, &s.text)
+    }
+    segments
+        .iter()
+        .enumerate()
+        .map(|(i, s)| {
+            if s.phase != Phase::Manipulation {
+                return i;
+            }
+            segments[..i]
+                .iter()
+                .position(|o| key(o) == key(s))
+                .unwrap_or(i)
+        })
+        .collect()
 }
 
 #[allow(clippy::too_many_arguments)]

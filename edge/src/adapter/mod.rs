@@ -5,6 +5,7 @@
 //! world frame through the perceived object poses.
 
 mod error;
+pub mod gathering;
 mod open_loop_plan;
 
 pub use error::AdaptError;

@@ -12,15 +12,18 @@
 //!
 //! After a skill whose demonstrator let go, the fingers open and the gripper backs off upward.
 
-use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use std::collections::BTreeMap;
+
+use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
 
 use fmimic_shared::model::{
     ObjectProperties, Phase, SkillContent, Symmetry, Waypoint, canonical_pose, pose,
 };
-use fmimic_shared::program::{ProgramInputs, ProgramLimits, run_program};
+use fmimic_shared::program::{ProgramInputs, ProgramLimits, free_parameters, run_program};
 
 use super::AdaptError;
+use super::gathering::Gathering;
 
 /// A perceived object: its pose in the world frame and, when perception measured them, its
 /// properties (else the skill's own are used).
@@ -77,6 +80,9 @@ pub struct AdaptParams {
     pub min_step_rad: f64,
     /// Where in each grasp region the grasp is taken (normalised, 0.5 = centre).
     pub grasp_u: [f64; 6],
+    /// Choose a sweep's free values for the scene (`gathering.rs`); else its program runs on
+    /// its defaults.
+    pub choose_free_values: bool,
 }
 
 impl Default for AdaptParams {
@@ -89,6 +95,7 @@ impl Default for AdaptParams {
             min_step_m: 0.004,
             min_step_rad: 0.05,
             grasp_u: [0.5; 6],
+            choose_free_values: true,
         }
     }
 }
@@ -142,7 +149,7 @@ fn find_raw<'a>(
 
 /// The program's waypoints for a manipulation skill on the scene's objects, with the grasp
 /// that holds the slave (for a held motion, the slave keypoint is the gripper and the master
-/// keypoint is the grasp).
+/// keypoint is the grasp), and `values` for its free parameters (the others at their defaults).
 pub fn skill_trajectory(
     skill_id: &str,
     skill: &SkillContent,
@@ -150,6 +157,7 @@ pub fn skill_trajectory(
     slave: &ObjectProperties,
     master_keypoint: Isometry3<f64>,
     slave_keypoint: Isometry3<f64>,
+    values: &BTreeMap<String, f64>,
 ) -> Result<Vec<Waypoint>, AdaptError> {
     let program = skill
         .program
@@ -166,7 +174,7 @@ pub fn skill_trajectory(
         slave: slave.clone(),
         master_keypoint,
         slave_keypoint,
-        params: Default::default(),
+        params: values.clone(),
     };
     run_program(program, &inputs, &ProgramLimits::default()).map_err(|source| AdaptError::Program {
         skill_id: skill_id.to_owned(),
@@ -227,6 +235,8 @@ pub fn plan_open_loop(
         params,
     };
     let mut held: Option<Held> = None;
+    // Where a sweep's objects are, as predicted after the plan's strokes so far.
+    let mut gathered_at: BTreeMap<String, Point3<f64>> = BTreeMap::new();
     for (skill_id, skill) in skills {
         match skill.phase {
             Phase::Grasp => {
@@ -292,6 +302,7 @@ pub fn plan_open_loop(
                     &skill.slave,
                     h.object_from_gripper,
                     Isometry3::identity(),
+                    &BTreeMap::new(),
                 )?;
                 let world_from_grasp = object.world_from_object * h.object_from_gripper;
                 let poses: Vec<Isometry3<f64>> = chi
@@ -334,8 +345,21 @@ pub fn plan_open_loop(
                     .properties
                     .clone()
                     .unwrap_or_else(|| skill.slave.clone());
-                let chi = skill_trajectory(skill_id, skill, &master, &slave, mkp, skp)?;
                 let world_from_mkp = target.world_from_object * mkp;
+                let values = if params.choose_free_values && !skill.gathered.is_empty() {
+                    gather_values(
+                        skill_id,
+                        skill,
+                        scene,
+                        (&master, &slave),
+                        (mkp, skp),
+                        (&world_from_mkp, &tool),
+                        &mut gathered_at,
+                    )?
+                } else {
+                    BTreeMap::new()
+                };
+                let chi = skill_trajectory(skill_id, skill, &master, &slave, mkp, skp, &values)?;
                 let slave_kp_from_gripper = skp.inverse() * h.object_from_gripper;
                 let poses: Vec<Isometry3<f64>> = chi
                     .iter()
@@ -367,6 +391,71 @@ pub fn plan_open_loop(
         }
     }
     Ok(OpenLoopPlan { steps: out.steps })
+}
+
+/// The free values of a sweep's stroke for the scene (`gathering.rs`), from the objects'
+/// positions in `gathered_at` (else as perceived), which it updates to the predicted ones;
+/// empty when nothing is free or nothing left to gather.
+fn gather_values(
+    skill_id: &str,
+    skill: &SkillContent,
+    scene: &[SceneObject],
+    (master, slave): (&ObjectProperties, &ObjectProperties),
+    (mkp, skp): (Isometry3<f64>, Isometry3<f64>),
+    (world_from_mkp, tool): (&Isometry3<f64>, &SceneObject),
+    gathered_at: &mut BTreeMap<String, Point3<f64>>,
+) -> Result<BTreeMap<String, f64>, AdaptError> {
+    let Some(program) = &skill.program else {
+        return Ok(BTreeMap::new());
+    };
+    let free = free_parameters(&program.source);
+    if free.is_empty() {
+        return Ok(BTreeMap::new());
+    }
+    let region = find_raw(scene, skill_id, &skill.master.name)?;
+    let tool_raw = find_raw(scene, skill_id, &skill.slave.name)?;
+    // The tool's own frame (its box's) from the skill's frame for it (canonical if symmetric).
+    let skill_from_own = tool.world_from_object.inverse() * tool_raw.world_from_object;
+    let objects: Vec<(String, Point3<f64>)> = skill
+        .gathered
+        .iter()
+        .filter_map(|name| {
+            let perceived = || {
+                scene
+                    .iter()
+                    .find(|o| &o.name == name)
+                    .map(|o| Point3::from(o.world_from_object.translation.vector))
+                    .filter(|p| p.coords.iter().all(|x| x.is_finite()))
+            };
+            let p = gathered_at.get(name).copied().or_else(perceived)?;
+            Some((name.clone(), p))
+        })
+        .collect();
+    let gathering = Gathering {
+        region: master,
+        world_from_region: region.world_from_object,
+        tool: slave,
+        objects,
+    };
+    let choice = gathering.choose(&free, |values| {
+        let chi = skill_trajectory(skill_id, skill, master, slave, mkp, skp, values).ok()?;
+        Some(
+            chi.iter()
+                .map(|w| {
+                    world_from_mkp
+                        * w.master_keypoint_from_slave_keypoint
+                        * skp.inverse()
+                        * skill_from_own
+                })
+                .collect(),
+        )
+    });
+    Ok(choice
+        .map(|c| {
+            gathered_at.extend(c.objects_after);
+            c.values
+        })
+        .unwrap_or_default())
 }
 
 /// Opens the fingers at least as wide as for the grasp (wider frees an object the fingers

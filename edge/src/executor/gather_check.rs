@@ -22,24 +22,7 @@ use crate::adapter::RobotStep;
 use crate::robot::Observation;
 use fmimic_shared::model::ObjectProperties;
 
-/// How far from the lane, in half widths of the tool across it, an object is still pushed.
-pub const REACH_OF_HALF_WIDTH: f64 = 0.7;
-
-/// Half the extent across the horizontal unit `lateral` of `tool`'s bounding box at
-/// `world_from_tool`.
-pub fn half_width_across(
-    tool: &ObjectProperties,
-    world_from_tool: &Isometry3<f64>,
-    lateral: &Vector3<f64>,
-) -> f64 {
-    let r = (world_from_tool * tool.object_from_bbox).rotation;
-    (0..3)
-        .map(|k| {
-            let axis = r * Vector3::ith(k, 1.0);
-            axis.dot(lateral).abs() * tool.bbox_size_m[k] / 2.0
-        })
-        .sum()
-}
+pub use crate::adapter::gathering::{REACH_OF_HALF_WIDTH, half_width_across, in_footprint};
 
 /// What the check found.
 #[derive(Debug, Clone, PartialEq)]
@@ -79,17 +62,6 @@ pub fn stroke_lane(steps: &[RobotStep]) -> Option<(Point3<f64>, Vector3<f64>)> {
     d.z = 0.0;
     let length = d.norm();
     (length > 1e-3).then(|| (*first, d / length))
-}
-
-/// Whether the world point `p` lies in the footprint of `region`'s bounding box at
-/// `world_from_region`.
-pub fn in_footprint(
-    p: &Point3<f64>,
-    region: &ObjectProperties,
-    world_from_region: &Isometry3<f64>,
-) -> bool {
-    let q = (world_from_region * region.object_from_bbox).inverse() * p;
-    q.x.abs() <= region.bbox_size_m[0] / 2.0 && q.y.abs() <= region.bbox_size_m[1] / 2.0
 }
 
 /// The check of `gathered` against `region` (perceived at `world_from_region`) after a stroke

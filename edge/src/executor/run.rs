@@ -76,7 +76,14 @@ impl Default for ExecutorParams {
             symmetry_turns: 8,
             seed: 0,
             max_corrections: 2,
-            adapt: AdaptParams::default(),
+            // The executor checks a sweep after each stroke and corrects its lane from what it
+            // observes (`gather_check.rs`); a stroke re-chosen for the scene after that would
+            // take the correction's shift twice, and the strokes already run would be chosen
+            // again on a scene they changed. Its strokes run on their defaults.
+            adapt: AdaptParams {
+                choose_free_values: false,
+                ..AdaptParams::default()
+            },
             feasibility: FeasibilityParams::default(),
             monitor: MonitorParams::default(),
             pose_filter: PoseFilterParams::default(),

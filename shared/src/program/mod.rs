@@ -10,6 +10,7 @@
 
 mod api;
 mod error;
+mod free_parameters;
 mod isolated;
 mod limits;
 mod output;
@@ -23,6 +24,7 @@ use serde::{Deserialize, Serialize};
 
 pub use api::{Pose, ScriptWaypoint, interpolate, linspace};
 pub use error::ProgramError;
+pub use free_parameters::{FreeParameter, free_parameters};
 pub use isolated::{
     SANDBOX_SUBCOMMAND, SandboxRequest, read_request, run_program_isolated, write_response,
 };

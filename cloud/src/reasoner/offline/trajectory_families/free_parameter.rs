@@ -19,27 +19,12 @@ pub fn declare(name: &str, lo: f64, hi: f64, default: f64) -> String {
     )
 }
 
-/// The free parameters a program declares: `(name, lo, hi)`, in order.
+/// The free parameters a program declares: `(name, lo, hi)`, in order (the reader is
+/// `fmimic_shared::program::free_parameters`, which the adapter uses too).
 pub fn declared(source: &str) -> Vec<(String, f64, f64)> {
-    source
-        .lines()
-        .filter_map(|line| {
-            let rest = line.trim().strip_prefix("let free_range_")?;
-            let (name, range) = rest.split_once('=')?;
-            let range = range.trim().strip_prefix('[')?.strip_suffix("];")?;
-            let (lo, hi) = range.split_once(',')?;
-            let (lo, hi) = (
-                lo.trim().parse::<f64>().ok()?,
-                hi.trim().parse::<f64>().ok()?,
-            );
-            let name = name.trim();
-            let ok = !name.is_empty()
-                && name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_')
-                && lo.is_finite()
-                && hi.is_finite()
-                && lo <= hi;
-            ok.then(|| (name.to_owned(), lo, hi))
-        })
+    fmimic_shared::program::free_parameters(source)
+        .into_iter()
+        .map(|p| (p.name, p.lo, p.hi))
         .collect()
 }
 

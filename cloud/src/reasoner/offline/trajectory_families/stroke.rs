@@ -27,6 +27,8 @@ const MAX_ROTATION_SPREAD_RAD: f64 = 0.35;
 const MIN_STROKE_M: f64 = 0.02;
 /// A lift shorter than this is left out (m).
 const MIN_LIFT_M: f64 = 0.002;
+/// A waypoint this close to a candidate corner's two segments bends with it (m).
+const CORNER_INLIER_M: f64 = 0.01;
 /// Samples on the model path per demo when the fit is scored.
 const SCORE_SAMPLES: usize = 60;
 
@@ -48,9 +50,10 @@ struct Stroke {
 struct Split {
     points: Vec<Point3<f64>>,
     times: Vec<f64>,
-    /// The waypoint the push ends at: the corner of the path, its waypoint farthest from the
-    /// chord from the first to the last (the last, when none is `MIN_LIFT_M` off it: a push
-    /// without a lift).
+    /// The waypoint the push ends at: the corner of the path — the waypoint whose two-segment
+    /// path from the first to the last passes within `CORNER_INLIER_M` of the most waypoints,
+    /// of those the farthest from the chord from the first to the last (the last, when it is
+    /// not `MIN_LIFT_M` off it: a push without a lift).
     end: usize,
 }
 
@@ -60,8 +63,19 @@ impl Split {
         let last = points.len().checked_sub(1)?;
         let (a, b) = (points[0], points[last]);
         let off = |q: &Point3<f64>| super::distance_to_segment(q, &a, &b);
+        // The corner most of the path bends at: a few frames the tracker fitted the tool
+        // elsewhere lie far off the chord but on no push-and-lift through them.
+        let inliers = |i: usize| {
+            let corner = [a, points[i], b];
+            points
+                .iter()
+                .filter(|q| super::distance_to_polyline(q, &corner) <= CORNER_INLIER_M)
+                .count()
+        };
         let end = (0..=last)
-            .max_by(|&i, &j| off(&points[i]).total_cmp(&off(&points[j])))
+            .map(|i| (inliers(i), off(&points[i]), i))
+            .max_by(|x, y| x.0.cmp(&y.0).then(x.1.total_cmp(&y.1)))
+            .map(|(_, _, i)| i)
             .filter(|&i| off(&points[i]) >= MIN_LIFT_M)
             .unwrap_or(last);
         let times = d.waypoints.iter().map(|w| w.t_s).collect();
