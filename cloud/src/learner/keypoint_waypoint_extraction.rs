@@ -29,7 +29,7 @@
 use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion};
 
 use fmimic_shared::geometry::{KdTree3, SquishEConfig, StampedPose, squish_e};
-use fmimic_shared::model::{EntityTrack, GroundedDemo, Segment, TimedPose, Waypoint};
+use fmimic_shared::model::{EntityTrack, GroundedDemo, Phase, Segment, TimedPose, Waypoint};
 
 use super::LearnError;
 
@@ -252,6 +252,36 @@ fn distance_to_chord(p: &Point3<f64>, a: &Point3<f64>, b: &Point3<f64>) -> f64 {
 const STILL_SHARE: f64 = 0.8;
 const STILL_M: f64 = 0.005;
 const STILL_RAD: f64 = 3.0 * std::f64::consts::PI / 180.0;
+
+/// The pose of a master still from `since` (the recording's start, or where the demonstrator
+/// last put it down) to `end`, whose track leaves that pose during the manipulation
+/// (`begin..=end`) only by jumps: the tracker fitting a flat mark the tool covers elsewhere
+/// (its track jumps 8 cm and 40° in a frame and stays there), not the object moving — a pushed
+/// object starts to move gradually. `None` when it is not still over the window or leaves its
+/// pose during the manipulation without a jump ([`SLIP_M`], [`SLIP_RAD`] in one frame).
+pub fn still_pose_through_jumps(
+    track: &EntityTrack,
+    since: u32,
+    begin: u32,
+    end: u32,
+) -> Option<Isometry3<f64>> {
+    let pose = still_pose(track, since, end)?;
+    let near = |a: &Isometry3<f64>| {
+        (a.translation.vector - pose.translation.vector).norm() <= STILL_M
+            && a.rotation.angle_to(&pose.rotation) <= STILL_RAD
+    };
+    let frames: Vec<&TimedPose> = frames_between(track, begin.saturating_sub(1).max(since), end)
+        .map(|(_, p)| p)
+        .collect();
+    let gradual = frames.windows(2).any(|w| {
+        let (a, b) = (&w[0].pose, &w[1].pose);
+        near(a)
+            && !near(b)
+            && (b.translation.vector - a.translation.vector).norm() <= SLIP_M
+            && b.rotation.angle_to(&a.rotation) <= SLIP_RAD
+    });
+    (!gradual).then_some(pose)
+}
 
 /// The pose of an object the frames `begin..=end` of `track` show still: the tracked pose with
 /// the most others within `STILL_M` and `STILL_RAD` of it (the first such, on a tie), when
@@ -500,7 +530,17 @@ pub fn manipulation_waypoints(
         })
         .collect();
     let start = path_start(&path, s.begin_frame, params.approach_path_m);
-    let still = still_pose(master, s.begin_frame, s.end_frame);
+    // Where the demonstrator last put the master down (else the recording's start).
+    let since = view
+        .demo
+        .segments
+        .iter()
+        .filter(|o| o.phase == Phase::Grasp && o.master == s.master && o.end_frame < s.begin_frame)
+        .map(|o| o.end_frame + 1)
+        .max()
+        .unwrap_or(0);
+    let still = still_pose(master, s.begin_frame, s.end_frame)
+        .or_else(|| still_pose_through_jumps(master, since, s.begin_frame, s.end_frame));
     let mut poses = Vec::new();
     for (f, p) in frames_between(slave, start, s.end_frame) {
         let camera_from_master = match &still {
@@ -551,6 +591,33 @@ mod tests {
                 })
                 .collect(),
         }
+    }
+
+    #[test]
+    fn a_master_whose_track_jumps_off_late_keeps_its_pose_and_a_pushed_one_has_none() {
+        let at = Isometry3::translation(-0.022, 0.023, 0.781);
+        // Still for 82 frames, then the track jumps 8 cm and 40° and stays there 8 frames: 8 of
+        // the manipulation's 11.
+        let slid = Isometry3::from_parts(
+            Translation3::new(0.05, -0.05, 0.87),
+            UnitQuaternion::from_euler_angles(0.0, 0.0, 0.7),
+        );
+        let poses: Vec<Isometry3<f64>> = (0..90).map(|i| if i < 82 { at } else { slid }).collect();
+        let t = track(&poses);
+        assert!(
+            still_pose(&t, 79, 89).is_none(),
+            "the segment alone shows no still pose"
+        );
+        let p = still_pose_through_jumps(&t, 0, 79, 89).expect("still through the jump");
+        assert!((p.translation.vector - at.translation.vector).norm() < 1e-9);
+        // Pushed: it leaves its pose 4 mm a frame (the same 12 frames off at the end).
+        let pushed: Vec<Isometry3<f64>> = (0..90)
+            .map(|i| {
+                let moved = 0.004 * f64::from((i - 77).max(0));
+                Isometry3::translation(-0.022 + moved, 0.023, 0.781)
+            })
+            .collect();
+        assert!(still_pose_through_jumps(&track(&pushed), 0, 70, 89).is_none());
     }
 
     #[test]
