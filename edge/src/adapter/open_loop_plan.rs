@@ -64,6 +64,10 @@ pub enum RobotStep {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct OpenLoopPlan {
     pub steps: Vec<RobotStep>,
+    /// The index in `steps` of each skill's first step, in plan order (a skill's steps run to
+    /// the next one's first).
+    #[serde(default)]
+    pub skill_starts: Vec<usize>,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -237,7 +241,9 @@ pub fn plan_open_loop(
     let mut held: Option<Held> = None;
     // Where a sweep's objects are, as predicted after the plan's strokes so far.
     let mut gathered_at: BTreeMap<String, Point3<f64>> = BTreeMap::new();
+    let mut skill_starts = Vec::with_capacity(skills.len());
     for (skill_id, skill) in skills {
+        skill_starts.push(out.steps.len());
         match skill.phase {
             Phase::Grasp => {
                 let object = find(scene, skill_id, skill, &skill.master.name)?;
@@ -390,7 +396,10 @@ pub fn plan_open_loop(
             }
         }
     }
-    Ok(OpenLoopPlan { steps: out.steps })
+    Ok(OpenLoopPlan {
+        steps: out.steps,
+        skill_starts,
+    })
 }
 
 /// The free values of a sweep's stroke for the scene (`gathering.rs`), from the objects'

@@ -76,6 +76,12 @@ impl Feasibility {
     pub fn hard_violation(&self) -> bool {
         self.out_of_workspace > 0 || self.over_limit > 0
     }
+
+    /// Whether every sample is feasible: the executor tries other frames of symmetric objects
+    /// only when no candidate is (`pose_variants.rs`).
+    pub fn fully_feasible(&self) -> bool {
+        self.fraction >= 1.0 && !self.hard_violation()
+    }
 }
 
 /// Boxes touching at a face, or a box's looseness around its object, are no collision of a

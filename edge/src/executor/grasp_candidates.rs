@@ -125,7 +125,7 @@ pub fn grasp_candidates(
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     #![allow(clippy::unwrap_used, clippy::expect_used)]
     use super::*;
     use fmimic_shared::model::{GraspRegion, ObjectProperties, Phase, SemanticConstraint};
@@ -141,7 +141,8 @@ mod tests {
         }
     }
 
-    fn skill(bounds_m: [[f64; 2]; 3]) -> SkillContent {
+    /// A grasp of a cup in a region of `bounds_m` about its centre.
+    pub(crate) fn skill(bounds_m: [[f64; 2]; 3]) -> SkillContent {
         SkillContent {
             task_text: "pick up the cup".into(),
             subtask_text: "grasp the cup".into(),

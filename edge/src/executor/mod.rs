@@ -14,6 +14,7 @@ mod feasibility;
 mod gather_check;
 mod grasp_candidates;
 mod high_level_plan;
+mod open_loop_check;
 mod pose_filter;
 mod pose_variants;
 mod retrieval;
@@ -37,12 +38,16 @@ pub use feasibility::{
 };
 pub use grasp_candidates::{GraspCandidate, GraspPad, grasp_candidates, padded_region};
 pub use high_level_plan::{HighLevelPlan, detections, high_level_plan};
+pub use open_loop_check::{CheckedPlan, OpenLoopCheckParams, checked_open_loop_plan};
 pub use pose_filter::{PoseFilterParams, filtered, robust_mean};
 pub use pose_variants::{
-    SceneVariant, apply_to_observation, half_turns, scene_variants, symmetry_turn_variants,
+    SceneVariant, apply_to_observation, half_turns, scene_variants, symmetric_about_axis,
+    symmetry_turn_variants,
 };
 pub use retrieval::{RetrievalParams, Retrieved, retrieve_skill, shape_similarity, text_scores};
-pub use run::{ExecutorParams, RunInputs, RunResult, run_task, scene_from_observation};
+pub use run::{
+    ExecutorParams, RunInputs, RunResult, planning_properties, run_task, scene_from_observation,
+};
 pub use run_log::{RunLog, TOPICS, Topic};
 pub use skill_source::{InMemorySkills, SkillRecord, SkillSource};
 pub use trajectory_candidates::{

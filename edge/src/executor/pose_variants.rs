@@ -18,7 +18,7 @@ use std::collections::BTreeMap;
 
 use nalgebra::{Isometry3, UnitQuaternion, Vector3};
 
-use fmimic_shared::model::ObjectProperties;
+use fmimic_shared::model::{ObjectProperties, SkillContent, Symmetry};
 
 use crate::adapter::SceneObject;
 use crate::robot::Observation;
@@ -96,6 +96,26 @@ pub fn symmetry_turn_variants(
         }
     }
     out
+}
+
+/// Of `objects`, those one of `skills` found rotationally symmetric about their z axis or about
+/// every axis: the objects whose turns about the axis are variants (`symmetry_turn_variants`).
+pub fn symmetric_about_axis<'o, 's>(
+    objects: impl IntoIterator<Item = &'o String>,
+    skills: impl IntoIterator<Item = &'s SkillContent> + Clone,
+) -> Vec<String> {
+    objects
+        .into_iter()
+        .filter(|o| {
+            skills.clone().into_iter().any(|s| {
+                matches!(
+                    s.symmetries.get(*o),
+                    Some(Symmetry::AboutZ | Symmetry::Spherical)
+                )
+            })
+        })
+        .cloned()
+        .collect()
 }
 
 /// Every combination of {as perceived, three half-turns} over `objects` (those of the scene

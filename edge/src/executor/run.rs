@@ -15,7 +15,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
 use fmimic_shared::model::{
-    ObjectProperties, Phase, RunOutcome, RunReport, SkillContent, SubtaskReport, Symmetry, pose,
+    ObjectProperties, Phase, RunOutcome, RunReport, SkillContent, SubtaskReport, pose,
 };
 use fmimic_shared::reasoner::Reasoner;
 use fmimic_shared::text::TextEmbedder;
@@ -27,12 +27,14 @@ use super::execute::{
     MonitorParams, execute_steps, follow_check, grasp_encloses, holding, observed_pose,
 };
 use super::failure_correction::{Failure, Recovery, back_off, correct};
-use super::feasibility::{Carried, FeasibilityParams, feasibility_carrying, rank};
+use super::feasibility::{Carried, Feasibility, FeasibilityParams, feasibility_carrying, rank};
 use super::gather_check::{gather_check, half_width_across, stroke_lane};
 use super::grasp_candidates::{GraspPad, grasp_candidates};
 use super::high_level_plan::high_level_plan;
 use super::pose_filter::{PoseFilterParams, filtered};
-use super::pose_variants::{apply_to_observation, scene_variants, symmetry_turn_variants};
+use super::pose_variants::{
+    apply_to_observation, scene_variants, symmetric_about_axis, symmetry_turn_variants,
+};
 use super::retrieval::{RetrievalParams, Retrieved, retrieve_skill};
 use super::run_log::{RunLog, Topic};
 use super::trajectory_candidates::{shifted, trajectory_candidates, with_fixed_grasp};
@@ -149,6 +151,28 @@ pub fn scene_from_observation(
             })
         })
         .collect()
+}
+
+/// Object properties to plan and check with: those of the skills' objects, which their programs
+/// and keypoint frames were learned with (the first skill naming an object gives them);
+/// perceived ones for the other objects present (obstacles to the gripper and to what it puts
+/// down).
+pub fn planning_properties<'s>(
+    skills: impl IntoIterator<Item = &'s SkillContent>,
+    perceived: &BTreeMap<String, ObjectProperties>,
+) -> BTreeMap<String, ObjectProperties> {
+    let mut properties: BTreeMap<String, ObjectProperties> = BTreeMap::new();
+    for skill in skills {
+        for o in [&skill.master, &skill.slave] {
+            properties
+                .entry(o.name.clone())
+                .or_insert_with(|| o.clone());
+        }
+    }
+    for (name, p) in perceived {
+        properties.entry(name.clone()).or_insert_with(|| p.clone());
+    }
+    properties
 }
 
 /// The gripper pose commanded where the fingers first close (the last move before the first
@@ -484,20 +508,10 @@ impl Run<'_> {
                 }),
             );
         }
-        // Object properties: those of the retrieved skills' objects, which their programs and
-        // keypoint frames were learned with; perceived ones for the other objects present
-        // (obstacles to the gripper and to what it puts down).
-        let mut properties: BTreeMap<String, ObjectProperties> = BTreeMap::new();
-        for r in &retrieved {
-            for o in [&r.skill.content.master, &r.skill.content.slave] {
-                properties
-                    .entry(o.name.clone())
-                    .or_insert_with(|| o.clone());
-            }
-        }
-        for (name, p) in self.inputs.perceived_properties {
-            properties.entry(name.clone()).or_insert_with(|| p.clone());
-        }
+        let properties = planning_properties(
+            retrieved.iter().map(|r| &r.skill.content),
+            self.inputs.perceived_properties,
+        );
         let result = self.execute_all(&plan.subtasks, &retrieved, &properties);
         // Subtasks never reached are reported as not run.
         for (k, r) in retrieved.iter().enumerate().skip(self.reports.len()) {
@@ -673,10 +687,7 @@ impl Run<'_> {
                 // (k−1)-th half-turned variant.
                 let mut on_variant = vec![0usize; candidates.len()];
                 let mut variants = Vec::new();
-                if !feas
-                    .iter()
-                    .any(|f| f.fraction >= 1.0 && !f.hard_violation())
-                {
+                if !feas.iter().any(Feasibility::fully_feasible) {
                     // The objects this subtask and its look-ahead touch, not yet fixed.
                     let objects: Vec<String> = excluded
                         .iter()
@@ -684,19 +695,10 @@ impl Run<'_> {
                         .cloned()
                         .collect();
                     // Of those, the ones a skill here found symmetric about an axis.
-                    let symmetric: Vec<String> = objects
-                        .iter()
-                        .filter(|o| !self.turns.contains_key(*o))
-                        .filter(|o| {
-                            std::iter::once(&current).chain(&following).any(|s| {
-                                matches!(
-                                    s.1.symmetries.get(*o),
-                                    Some(Symmetry::AboutZ | Symmetry::Spherical)
-                                )
-                            })
-                        })
-                        .cloned()
-                        .collect();
+                    let symmetric = symmetric_about_axis(
+                        objects.iter().filter(|o| !self.turns.contains_key(*o)),
+                        std::iter::once(&current).chain(&following).map(|s| &s.1),
+                    );
                     let tried_variants =
                         scene_variants(&scene, &objects, self.params.max_pose_variants)
                             .into_iter()
