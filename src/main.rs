@@ -171,7 +171,9 @@ enum BenchCommand {
 #[derive(Subcommand, Debug)]
 enum SkillCommand {
     /// The open-loop plan (gripper commands and world-frame gripper poses) of a learned task on
-    /// a scene (a JSON list of `{name, world_from_object}`).
+    /// a scene (a JSON list of `{name, world_from_object, properties?}`, properties as perceived),
+    /// checked as the executor checks its candidates: the first plan whose path and put-downs are
+    /// feasible, on the scene or with a symmetric object's frame turned about its axis.
     Plan {
         /// A learned task as written by `fmimic learn --out`.
         #[arg(long)]
@@ -392,15 +394,42 @@ fn run(cli: Cli) -> Result<ExitCode> {
                 .with_context(|| format!("reading {}", scene.display()))?;
             let scene: Vec<fmimic_edge::adapter::SceneObject> = serde_json::from_str(&text)
                 .with_context(|| format!("{}: not a scene", scene.display()))?;
-            let plan = fmimic_edge::adapter::plan_open_loop(
+            let checked = fmimic_edge::executor::checked_open_loop_plan(
                 &task.skills,
                 &scene,
-                &fmimic_edge::adapter::AdaptParams::default(),
+                &fmimic_edge::executor::OpenLoopCheckParams::default(),
             )?;
+            let f = &checked.feasibility;
+            if let Some(problem) = f.first_problem.as_deref().filter(|_| !f.fully_feasible()) {
+                eprintln!(
+                    "warning: no plan of {} checked is feasible; the best ({:.0}% feasible): {problem}",
+                    checked.plans_checked,
+                    f.fraction * 100.0
+                );
+            }
             if json {
-                println!("{}", serde_json::to_string_pretty(&plan)?);
+                let value = serde_json::json!({
+                    "steps": &checked.plan.steps,
+                    "skill_starts": &checked.plan.skill_starts,
+                    "symmetry_turns_rad": &checked.symmetry_turns,
+                    "plans_checked": checked.plans_checked,
+                    "infeasible_as_given": &checked.infeasible_as_given,
+                    "feasibility": {
+                        "feasible": f.fully_feasible(),
+                        "fraction": f.fraction,
+                        "first_problem": &f.first_problem,
+                    },
+                });
+                println!("{}", serde_json::to_string_pretty(&value)?);
             } else {
-                for step in &plan.steps {
+                for (object, turn) in &checked.symmetry_turns {
+                    println!(
+                        "{object}: canonical frame turned {:.0}° about its symmetry axis ({})",
+                        turn.to_degrees(),
+                        checked.infeasible_as_given.as_deref().unwrap_or("")
+                    );
+                }
+                for step in &checked.plan.steps {
                     println!("{step:?}");
                 }
             }

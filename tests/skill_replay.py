@@ -4,7 +4,8 @@
 For each task: record N scripted demos (seen variant, seeds 0..N-1), learn them with
 `fmimic learn`, then for each evaluation seed reset the simulated robot, read the true object
 poses from it (perception noise off), ask `fmimic skill plan` for the open-loop plan on that
-scene, send every step as a bridge command (`set_gripper`, `move_to`) and ask the task's
+scene (with the object boxes the edge would perceive, from the bridge's `object_boxes`), send
+every step as a bridge command (`set_gripper`, `move_to`) and ask the task's
 success predicate. Prints a table (or JSON) of success per task and number of demos.
 
     python tests/skill_replay.py --fmimic target/release/fmimic --tasks pick_up_cup --demos 1,5 --episodes 20
@@ -44,21 +45,44 @@ def pose_json(packed: bytes) -> dict:
     return {"translation": [float(x) for x in t], "rotation_xyzw": [float(x) for x in q]}
 
 
-def scene_of(observation: dict) -> list[dict]:
-    return [{"name": o["name"], "world_from_object": pose_json(o["world_from_object"])}
-            for o in observation["objects"]]
+def category(name: str) -> str:
+    """A category word from an object name, as the edge names a perceived box's (`block_2` ->
+    `block`: edge/src/robot/object_boxes.rs)."""
+    return name.rstrip("0123456789_")
+
+
+def perceived_properties(boxes: dict) -> dict[str, dict]:
+    """The object properties the edge perceives from the robot's `object_boxes` reply
+    (`properties_of_boxes`), by name, as `ObjectProperties` JSON."""
+    return {b["name"]: {"name": b["name"], "category": category(b["name"]),
+                        "bbox_size_m": [float(x) for x in b["bbox_size_m"]],
+                        "object_from_bbox": pose_json(b["object_from_bbox"]), "mesh": None}
+            for b in boxes["objects"]}
+
+
+def scene_of(observation: dict, properties: dict[str, dict]) -> list[dict]:
+    scene = []
+    for o in observation["objects"]:
+        obj = {"name": o["name"], "world_from_object": pose_json(o["world_from_object"])}
+        if o["name"] in properties:
+            obj["properties"] = properties[o["name"]]
+        scene.append(obj)
+    return scene
 
 
 def run_episode(fmimic: str, learned: Path, task: str, seed: int, work: Path) -> dict:
     sim = RobotSim(BridgeConfig("replay", noise_translation_m=0.0, noise_rotation_rad=0.0))
     obs = sim.handle({"command": {"reset": {"task": task, "variant": "seen", "seed": seed}}})["observation"]
     scene_path = work / f"scene-{seed}.json"
-    scene_path.write_text(json.dumps(scene_of(obs)))
+    # The boxes the edge would ask the robot for (`object_boxes`), as it perceives them.
+    boxes = sim.handle({"command": "object_boxes"})["object_boxes"]
+    scene_path.write_text(json.dumps(scene_of(obs, perceived_properties(boxes))))
     planned = subprocess.run([fmimic, "skill", "plan", "--skills", str(learned), "--scene", str(scene_path), "--json"],
                              capture_output=True, text=True)
     if planned.returncode != 0:
         return {"seed": seed, "success": False, "error": planned.stderr.strip()[-300:]}
-    steps = json.loads(planned.stdout)["steps"]
+    planned = json.loads(planned.stdout)
+    steps = planned["steps"]
     for step in steps:
         ((kind, fields),) = step.items()
         if kind == "set_gripper":
@@ -72,7 +96,13 @@ def run_episode(fmimic: str, learned: Path, task: str, seed: int, work: Path) ->
             except Exception as e:  # a refused command (out of workspace) fails the episode
                 return {"seed": seed, "success": False, "error": f"{fields['label']}: {e}"}
     success = sim.handle({"command": "query_success"})["success"]["success"]
-    return {"seed": seed, "success": bool(success), "steps": len(steps)}
+    result = {"seed": seed, "success": bool(success), "steps": len(steps)}
+    if planned.get("symmetry_turns_rad"):
+        result["symmetry_turns_rad"] = planned["symmetry_turns_rad"]
+        result["infeasible_as_given"] = planned.get("infeasible_as_given")
+    if not planned.get("feasibility", {}).get("feasible", True):
+        result["plan_problem"] = planned["feasibility"]["first_problem"]
+    return result
 
 
 def main(argv: list[str] | None = None) -> int:
