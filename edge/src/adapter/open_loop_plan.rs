@@ -18,7 +18,7 @@ use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
 
 use fmimic_shared::model::{
-    ObjectProperties, Phase, SkillContent, Symmetry, Waypoint, canonical_pose, pose,
+    ObjectProperties, Phase, SkillContent, Symmetry, Waypoint, canonical_pose, pose, z_turns,
 };
 use fmimic_shared::program::{ProgramInputs, ProgramLimits, free_parameters, run_program};
 
@@ -122,8 +122,12 @@ fn find(
     let mut o = o.clone();
     if let Some(symmetry) = skill.symmetries.get(name) {
         o.world_from_object = canonical_pose(&o.world_from_object, symmetry);
-        if o.symmetry_turn_rad != 0.0 && matches!(symmetry, Symmetry::AboutZ | Symmetry::Spherical)
-        {
+        // Every turn about the axis for a continuous symmetry; one of its turns for a finite
+        // one about z alone (a cup of wall panels).
+        let allowed = matches!(symmetry, Symmetry::AboutZ | Symmetry::Spherical)
+            || z_turns(symmetry)
+                .is_some_and(|t| t.iter().any(|a| (a - o.symmetry_turn_rad).abs() < 1e-9));
+        if o.symmetry_turn_rad != 0.0 && allowed {
             o.world_from_object *=
                 UnitQuaternion::from_axis_angle(&Vector3::z_axis(), o.symmetry_turn_rad);
         }

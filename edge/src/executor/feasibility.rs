@@ -126,10 +126,29 @@ pub fn feasibility_carrying(
     carried: Option<&Carried>,
     params: &FeasibilityParams,
 ) -> Feasibility {
+    feasibility_approaching(start, steps, shapes, excluded, None, carried, params)
+}
+
+/// [`feasibility_carrying`] of a grasp's steps: until the fingers first close, the gripper
+/// reaches for `approached` alone, so only that object is no obstacle — the objects the
+/// following skills act on (the cup a pour is for) are, and a grasp whose approach runs
+/// through one of them is a collision. After the fingers close, `excluded` as before.
+pub fn feasibility_approaching(
+    start: &Isometry3<f64>,
+    steps: &[RobotStep],
+    shapes: &[SceneShape],
+    excluded: &BTreeSet<String>,
+    approached: Option<&str>,
+    carried: Option<&Carried>,
+    params: &FeasibilityParams,
+) -> Feasibility {
     let obstacles: Vec<&SceneShape> = shapes
         .iter()
         .filter(|s| !excluded.contains(&s.name))
         .collect();
+    let approach_obstacles: Option<Vec<&SceneShape>> =
+        approached.map(|name| shapes.iter().filter(|s| s.name != name).collect());
+    let mut closed = false;
     let mut f = Feasibility {
         fraction: 1.0,
         samples: 0,
@@ -168,6 +187,7 @@ pub fn feasibility_carrying(
     for step in steps {
         let (to, label) = match step {
             RobotStep::SetGripper { width_m, .. } => {
+                closed |= *width_m < width - WIDTH_EPS_M;
                 if let Some(c) = carried {
                     if *width_m < width - WIDTH_EPS_M && carrying.is_none() {
                         // Taken here: the box stays where the gripper found it.
@@ -245,7 +265,11 @@ pub fn feasibility_carrying(
                     ),
                 );
             }
-            let hits = gripper_collisions(&params.gripper, &p, width, obstacles.iter().copied());
+            let around = match &approach_obstacles {
+                Some(o) if !closed => o,
+                _ => &obstacles,
+            };
+            let hits = gripper_collisions(&params.gripper, &p, width, around.iter().copied());
             if !hits.is_empty() {
                 f.collisions += 1;
                 ok = false;

@@ -22,7 +22,7 @@ use fmimic_shared::model::{ObjectProperties, Phase, SkillContent};
 
 use super::collision_shapes::{SceneShape, scene_shapes};
 use super::execute::{MonitorParams, grasp_encloses};
-use super::feasibility::{Carried, Feasibility, FeasibilityParams, feasibility_carrying, rank};
+use super::feasibility::{Carried, Feasibility, FeasibilityParams, feasibility_approaching, rank};
 use super::pose_variants::{symmetric_about_axis, symmetry_turn_variants};
 use super::run::{ExecutorParams, planning_properties};
 use crate::adapter::{
@@ -182,7 +182,17 @@ fn check(
             let steps = &plan.steps[from..to.max(from)];
             match start.or_else(|| first_pose(steps)) {
                 Some(start) => {
-                    feasibility_carrying(&start, steps, &shapes, &excluded, carried.as_ref(), &fp)
+                    let approached = (group[0].1.phase == Phase::Grasp)
+                        .then_some(group[0].1.master.name.as_str());
+                    feasibility_approaching(
+                        &start,
+                        steps,
+                        &shapes,
+                        &excluded,
+                        approached,
+                        carried.as_ref(),
+                        &fp,
+                    )
                 }
                 // No motion at all: nothing to check.
                 None => combined(&[]),

@@ -18,7 +18,7 @@ use std::collections::BTreeMap;
 
 use nalgebra::{Isometry3, UnitQuaternion, Vector3};
 
-use fmimic_shared::model::{ObjectProperties, SkillContent, Symmetry};
+use fmimic_shared::model::{ObjectProperties, SkillContent, Symmetry, z_turns};
 
 use crate::adapter::SceneObject;
 use crate::robot::Observation;
@@ -59,25 +59,32 @@ pub struct SceneVariant {
     pub scene: Vec<SceneObject>,
 }
 
-/// For each of `objects` (those the skills found symmetric about their z axis or every axis),
-/// the scene with that object's canonical frame turned by k·2π/`turns` about its axis,
-/// k = 1 … turns − 1; at most `max` variants.
+/// For each of `objects` (those the skills found symmetric about their z axis or every axis,
+/// with the turns a finite symmetry about z allows, [`symmetric_about_axis`]), the scene with
+/// that object's canonical frame turned about its axis: by k·2π/`turns`, k = 1 … turns − 1, or
+/// by each turn of its finite symmetry (a cup of wall panels: its quarter turns); at most `max`
+/// variants.
 pub fn symmetry_turn_variants(
     scene: &[SceneObject],
-    objects: &[String],
+    objects: &[(String, Option<Vec<f64>>)],
     turns: usize,
     max: usize,
 ) -> Vec<SceneVariant> {
     let mut out = Vec::new();
-    for name in objects {
+    for (name, finite) in objects {
         if !scene.iter().any(|o| &o.name == name) {
             continue;
         }
-        for k in 1..turns {
+        let angles: Vec<f64> = match finite {
+            Some(a) => a.clone(),
+            None => (1..turns)
+                .map(|k| std::f64::consts::TAU * k as f64 / turns as f64)
+                .collect(),
+        };
+        for turn in angles {
             if out.len() >= max {
                 return out;
             }
-            let turn = std::f64::consts::TAU * k as f64 / turns as f64;
             let scene = scene
                 .iter()
                 .map(|o| {
@@ -99,22 +106,25 @@ pub fn symmetry_turn_variants(
 }
 
 /// Of `objects`, those one of `skills` found rotationally symmetric about their z axis or about
-/// every axis: the objects whose turns about the axis are variants (`symmetry_turn_variants`).
+/// every axis (`None`: every turn about the axis), or under a finite set of turns about z alone
+/// (those turns, radians in (0, 2π)): the objects whose turns about the axis are variants
+/// (`symmetry_turn_variants`).
 pub fn symmetric_about_axis<'o, 's>(
     objects: impl IntoIterator<Item = &'o String>,
     skills: impl IntoIterator<Item = &'s SkillContent> + Clone,
-) -> Vec<String> {
+) -> Vec<(String, Option<Vec<f64>>)> {
     objects
         .into_iter()
-        .filter(|o| {
-            skills.clone().into_iter().any(|s| {
-                matches!(
-                    s.symmetries.get(*o),
-                    Some(Symmetry::AboutZ | Symmetry::Spherical)
-                )
-            })
+        .filter_map(|o| {
+            skills
+                .clone()
+                .into_iter()
+                .find_map(|s| match s.symmetries.get(o)? {
+                    Symmetry::AboutZ | Symmetry::Spherical => Some(None),
+                    finite => z_turns(finite).map(Some),
+                })
+                .map(|turns| (o.clone(), turns))
         })
-        .cloned()
         .collect()
 }
 
@@ -285,6 +295,7 @@ mod tests {
         let scene = vec![object("lid"), object("saucepan")];
         // An object not in the scene gives none.
         let names = ["ghost".to_owned(), "lid".to_owned()];
+        let names: Vec<(String, Option<Vec<f64>>)> = names.into_iter().map(|n| (n, None)).collect();
         let v = symmetry_turn_variants(&scene, &names, 4, 100);
         assert_eq!(v.len(), 3);
         for (k, variant) in v.iter().enumerate() {

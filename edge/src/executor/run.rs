@@ -27,7 +27,7 @@ use super::execute::{
     MonitorParams, execute_steps, follow_check, grasp_encloses, holding, observed_pose,
 };
 use super::failure_correction::{Failure, Recovery, back_off, correct};
-use super::feasibility::{Carried, Feasibility, FeasibilityParams, feasibility_carrying, rank};
+use super::feasibility::{Carried, Feasibility, FeasibilityParams, feasibility_approaching, rank};
 use super::gather_check::{gather_check, half_width_across, stroke_lane};
 use super::grasp_candidates::{GraspPad, grasp_candidates};
 use super::high_level_plan::high_level_plan;
@@ -671,11 +671,12 @@ impl Run<'_> {
                                 }
                                 None => held_carried.clone(),
                             };
-                            feasibility_carrying(
+                            feasibility_approaching(
                                 &observation.gripper.world_from_gripper,
                                 &all,
                                 &shapes,
                                 &excluded,
+                                c.grasp.as_ref().map(|_| content.master.name.as_str()),
                                 carried.as_ref(),
                                 &fp,
                             )

@@ -26,4 +26,4 @@ pub use plan::{Plan, Relation, RelationKind, TaskObject};
 pub use report::{RunOutcome, RunReport, SubtaskReport};
 pub use segment::{Phase, Segment};
 pub use skill::{Skill, SkillContent, SkillStatus, ValidationSummary};
-pub use symmetry::{Symmetry, canonical_pose};
+pub use symmetry::{Symmetry, canonical_pose, z_turns};

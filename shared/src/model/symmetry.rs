@@ -19,6 +19,29 @@ pub enum Symmetry {
     Finite { rotations_xyzw: Vec<[f64; 4]> },
 }
 
+/// The turns about the object's z axis a `Finite` symmetry is made of (radians in (0, 2π),
+/// ascending), when every one of its rotations is about z (a cup of wall panels, a square
+/// block's quarter turns); `None` for any other symmetry or a finite one with a rotation about
+/// another axis.
+pub fn z_turns(symmetry: &Symmetry) -> Option<Vec<f64>> {
+    let Symmetry::Finite { rotations_xyzw } = symmetry else {
+        return None;
+    };
+    let mut out = Vec::with_capacity(rotations_xyzw.len());
+    for [x, y, z, w] in rotations_xyzw {
+        let q =
+            nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(*w, *x, *y, *z));
+        let (axis, angle) = q.axis_angle()?;
+        if axis.x.abs() > 1e-6 || axis.y.abs() > 1e-6 {
+            return None;
+        }
+        let turn = (angle * axis.z.signum()).rem_euclid(std::f64::consts::TAU);
+        out.push(turn);
+    }
+    out.sort_by(f64::total_cmp);
+    (!out.is_empty()).then_some(out)
+}
+
 /// world_from_canonical of an object at `world_from_object` with `symmetry`: for `Finite`, the
 /// equal pose nearest the world's rotation; for `AboutZ`, the
 /// object's z axis kept and its x axis turned towards the world's x (the world's y when z is
@@ -60,6 +83,24 @@ pub fn canonical_pose(world_from_object: &Isometry3<f64>, symmetry: &Symmetry) -
 mod tests {
     #![allow(clippy::unwrap_used)]
     use super::*;
+
+    #[test]
+    fn the_z_turns_of_a_finite_symmetry_about_z_alone() {
+        let h = std::f64::consts::FRAC_1_SQRT_2;
+        let quarter = Symmetry::Finite {
+            rotations_xyzw: vec![[0.0, 0.0, h, h], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, -h, h]],
+        };
+        let t = z_turns(&quarter).expect("turns about z");
+        let pi = std::f64::consts::PI;
+        for (got, want) in t.iter().zip([pi / 2.0, pi, 1.5 * pi]) {
+            assert!((got - want).abs() < 1e-9, "{t:?}");
+        }
+        let flip = Symmetry::Finite {
+            rotations_xyzw: vec![[1.0, 0.0, 0.0, 0.0]],
+        };
+        assert!(z_turns(&flip).is_none());
+        assert!(z_turns(&Symmetry::AboutZ).is_none());
+    }
 
     #[test]
     fn the_canonical_frame_ignores_the_rotation_about_the_symmetry_axis() {
