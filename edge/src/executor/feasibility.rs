@@ -369,6 +369,63 @@ mod tests {
     }
 
     #[test]
+    fn a_grasps_approach_through_another_skill_object_collides_until_the_fingers_close() {
+        // The target cup (a skill after the grasp acts on it) stands between the start and the
+        // source cup the gripper reaches for; after the fingers close, the path runs through
+        // it again (the pour itself), which is the skills' business.
+        let target = SceneShape {
+            name: "target_cup".into(),
+            world_from_box: Isometry3::translation(0.2, 0.0, 0.05),
+            half_extents_m: [0.05, 0.05, 0.05],
+        };
+        let source = SceneShape {
+            name: "source_cup".into(),
+            world_from_box: Isometry3::translation(0.4, 0.0, 0.04),
+            half_extents_m: [0.03, 0.03, 0.04],
+        };
+        let shapes = [target, source];
+        let start = down(0.0, 0.0, 0.08);
+        let approach_through = vec![
+            move_to(down(0.4, 0.0, 0.08)),
+            RobotStep::SetGripper {
+                width_m: 0.0,
+                max_force_n: 20.0,
+            },
+        ];
+        let approach_over = vec![
+            move_to(down(0.0, 0.0, 0.25)),
+            move_to(down(0.4, 0.0, 0.25)),
+            move_to(down(0.4, 0.0, 0.08)),
+            RobotStep::SetGripper {
+                width_m: 0.0,
+                max_force_n: 20.0,
+            },
+            move_to(down(0.2, 0.0, 0.08)),
+        ];
+        let params = FeasibilityParams::default();
+        let excluded = BTreeSet::from(["target_cup".to_owned(), "source_cup".to_owned()]);
+        let approaching = |steps: &[RobotStep], approached| {
+            feasibility_approaching(&start, steps, &shapes, &excluded, approached, None, &params)
+        };
+        let f = approaching(&approach_through, Some("source_cup"));
+        assert!(f.collisions > 0, "{f:?}");
+        assert!(
+            f.first_problem
+                .as_deref()
+                .unwrap_or("")
+                .contains("target_cup"),
+            "{f:?}"
+        );
+        // As before without the approached object: every skill object is exempt.
+        assert_eq!(approaching(&approach_through, None).fraction, 1.0);
+        // Over the target, then through it once the fingers have closed: free.
+        assert_eq!(
+            approaching(&approach_over, Some("source_cup")).fraction,
+            1.0
+        );
+    }
+
+    #[test]
     fn leaving_the_workspace_is_a_hard_violation() {
         let params = FeasibilityParams::default();
         let start = down(0.0, 0.0, 0.3);
