@@ -177,6 +177,15 @@ pub enum VideoParsingError {
     },
     #[error("the recording has no frames")]
     NoFrames,
+    #[error(
+        "frame {frame}: {distances} distances for {pairs} pairs (or not one extent and centroid for each of {entities} entities)"
+    )]
+    MeasurementShape {
+        frame: u64,
+        distances: usize,
+        pairs: usize,
+        entities: usize,
+    },
 }
 
 /// Frame ranges `[t_b, t_e]` (sequence indices) where `d < ε`, per the marker equation. A run
@@ -415,6 +424,25 @@ struct Pair {
     distances_m: Vec<f64>,
 }
 
+/// What video parsing takes from one frame ([`VideoParser::push_measurement`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct FrameMeasurement {
+    /// The frame's index in the recording.
+    pub index: u64,
+    pub log_time_ns: u64,
+    /// `dist()` of every pair, in the order of [`VideoParser::pairs`], metres (`+∞`: one of
+    /// the two is not seen).
+    pub distances_m: Vec<f64>,
+    /// Per entity: the diagonal of its cloud's bounding box, metres (0 when not seen).
+    pub extents_m: Vec<f64>,
+    /// Per entity: its cloud's centroid (world frame when the camera pose is known).
+    pub centroids: Vec<Option<Point3<f64>>>,
+    /// The hand position (gripper pose, grasp point or hand centroid), same frame.
+    pub hand_position: Option<Point3<f64>>,
+    /// The gripper opening (width channel, or thumb-tip to index-tip), metres.
+    pub opening_m: Option<f64>,
+}
+
 /// Video parsing over a stream of frames: [`VideoParser::push`] each frame, then
 /// [`VideoParser::finish`].
 #[derive(Debug, Clone)]
@@ -537,6 +565,12 @@ impl VideoParser {
         })
     }
 
+    /// The pairs `(a, b)` whose distances a [`FrameMeasurement`] lists, in its order (entity
+    /// indices into [`VideoParser::entity_names`], named `a < b`).
+    pub fn pairs(&self) -> impl Iterator<Item = (usize, usize)> + '_ {
+        self.pairs.iter().map(|p| (p.a, p.b))
+    }
+
     /// Adds one frame: back-projects every entity and records the pair distances and the hand
     /// position.
     pub fn push(&mut self, frame: &Frame) -> Result<(), VideoParsingError> {
@@ -548,6 +582,13 @@ impl VideoParser {
                 previous,
             });
         }
+        let measurement = self.measure(frame)?;
+        self.push_measurement(measurement)
+    }
+
+    /// What video parsing measures in one frame of a recording: the entities' clouds from
+    /// their masks, `dist()` of every pair, the hand position and the gripper opening.
+    fn measure(&self, frame: &Frame) -> Result<FrameMeasurement, VideoParsingError> {
         let geometry = |source| VideoParsingError::Geometry {
             frame: frame.index,
             source,
@@ -577,26 +618,32 @@ impl VideoParser {
             };
             clouds.push(cloud);
         }
-        for (extent, cloud) in self.extents_m.iter_mut().zip(&clouds) {
-            if let Some((lo, hi)) = cloud.bounds() {
-                *extent = extent.max((hi - lo).norm());
-            }
-        }
+        let extents_m = clouds
+            .iter()
+            .map(|c| c.bounds().map_or(0.0, |(lo, hi)| (hi - lo).norm()))
+            .collect();
         let trees = clouds
             .iter()
             .map(|c| (!c.is_empty()).then(|| KdTree3::new(&c.points)).transpose())
             .collect::<Result<Vec<_>, _>>()
             .map_err(geometry)?;
-        for pair in &mut self.pairs {
-            // Query the smaller cloud against the larger one's tree.
-            let (tree, query) = if clouds[pair.a].len() >= clouds[pair.b].len() {
-                (pair.a, pair.b)
-            } else {
-                (pair.b, pair.a)
-            };
-            pair.distances_m
-                .push(cloud_distance(trees[tree].as_ref(), &clouds[query].points));
-        }
+        let distances_m = self
+            .pairs
+            .iter()
+            .map(|pair| {
+                // Query the smaller cloud against the larger one's tree.
+                let (tree, query) = if clouds[pair.a].len() >= clouds[pair.b].len() {
+                    (pair.a, pair.b)
+                } else {
+                    (pair.b, pair.a)
+                };
+                cloud_distance(trees[tree].as_ref(), &clouds[query].points)
+            })
+            .collect();
+        let to_world = |p: Point3<f64>| match &frame.world_from_camera {
+            Some(world_from_camera) => world_from_camera * p,
+            None => p,
+        };
         // Hand position: the recorded gripper pose, else the grasp point between thumb and
         // index tips, else the centroid of the hand's cloud.
         let hand_in_camera = frame
@@ -608,24 +655,57 @@ impl VideoParser {
                 Some(nalgebra::center(thumb, index))
             })
             .or_else(|| clouds[0].centroid());
-        let hand = hand_in_camera.map(|p| match &frame.world_from_camera {
-            Some(world_from_camera) => world_from_camera * p,
-            None => p,
-        });
-        self.hand_positions.push(hand);
-        for (track, cloud) in self.centroids.iter_mut().zip(&clouds) {
-            track.push(cloud.centroid().map(|p| match &frame.world_from_camera {
-                Some(world_from_camera) => world_from_camera * p,
-                None => p,
-            }));
-        }
-        self.times_ns.push(frame.log_time_ns);
-        let opening = frame.gripper_width_m.or_else(|| {
+        let opening_m = frame.gripper_width_m.or_else(|| {
             let keypoints = frame.hand_keypoints_in_camera.as_ref()?;
             Some((keypoints.get(4)? - keypoints.get(8)?).norm())
         });
-        self.openings.push(opening.filter(|w| w.is_finite()));
-        self.frame_indices.push(frame.index);
+        Ok(FrameMeasurement {
+            index: frame.index,
+            log_time_ns: frame.log_time_ns,
+            distances_m,
+            extents_m,
+            centroids: clouds.iter().map(|c| c.centroid().map(to_world)).collect(),
+            hand_position: hand_in_camera.map(to_world),
+            opening_m,
+        })
+    }
+
+    /// Adds one frame's measurement (from a recording's clouds, [`VideoParser::push`], or from
+    /// another source of the same quantities, such as a sim's true geometry).
+    pub fn push_measurement(&mut self, m: FrameMeasurement) -> Result<(), VideoParsingError> {
+        if let Some(&previous) = self.frame_indices.last()
+            && m.index <= previous
+        {
+            return Err(VideoParsingError::FrameOrder {
+                frame: m.index,
+                previous,
+            });
+        }
+        let (pairs, entities) = (self.pairs.len(), self.entities.len());
+        if m.distances_m.len() != pairs
+            || m.extents_m.len() != entities
+            || m.centroids.len() != entities
+        {
+            return Err(VideoParsingError::MeasurementShape {
+                frame: m.index,
+                distances: m.distances_m.len(),
+                pairs,
+                entities,
+            });
+        }
+        for (extent, e) in self.extents_m.iter_mut().zip(&m.extents_m) {
+            *extent = extent.max(*e);
+        }
+        for (pair, d) in self.pairs.iter_mut().zip(m.distances_m) {
+            pair.distances_m.push(d);
+        }
+        self.hand_positions.push(m.hand_position);
+        for (track, c) in self.centroids.iter_mut().zip(m.centroids) {
+            track.push(c);
+        }
+        self.times_ns.push(m.log_time_ns);
+        self.openings.push(m.opening_m.filter(|w| w.is_finite()));
+        self.frame_indices.push(m.index);
         Ok(())
     }
 
