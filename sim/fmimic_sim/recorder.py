@@ -192,10 +192,15 @@ JSON_SCHEMAS = {
         "timestamp_ns": {"type": "integer"}, "frame_index": {"type": "integer"},
         "objects": {"type": "array", "items": {"type": "object", "properties": {
             "name": {"type": "string"}, "mask_id": {"type": "integer"},
-            "world_from_object": _POSE, "camera_from_object": _POSE}}}}, ["timestamp_ns", "frame_index", "objects"]),
+            "world_from_object": _POSE, "camera_from_object": _POSE,
+            "visible_px": {"type": "integer", "description": "pixels of the object in the unperturbed mask"}}}}},
+        ["timestamp_ns", "frame_index", "objects"]),
     "fmimic.GtGripper": _json_schema("fmimic.GtGripper", {
         "timestamp_ns": {"type": "integer"}, "frame_index": {"type": "integer"},
         "world_from_tcp": _POSE, "camera_from_tcp": _POSE, "width_m": {"type": "number"},
+        "visible_px": {"type": "integer", "description": "pixels of the gripper (or hand) in the unperturbed mask"},
+        "finger_opening_m": {"type": "array", "items": {"type": "number"}, "minItems": 2, "maxItems": 2,
+                             "description": "left (+y) and right (−y) finger off the closing axis"},
         "finger_touch_n": {"type": "array", "items": {"type": "number"}},
         "wrist_force_n": {"type": "array", "items": {"type": "number"}},
         "wrist_torque_nm": {"type": "array", "items": {"type": "number"}}},
@@ -348,6 +353,8 @@ class Recorder:
         if o.moving_camera:
             self._move_camera(d)
         rgb, depth, mask = self.camera.render(d)
+        # What the camera sees of each entity, before any perturbation (ground truth).
+        visible_px = np.bincount(mask.ravel(), minlength=max(self.labels) + 1)
         self._perturb(depth, mask)
         world_from_camera = self.camera.world_from_camera(d)
         camera_from_world = inverse(world_from_camera)
@@ -383,13 +390,16 @@ class Recorder:
             T = np.eye(4)
             T[:3, :3], T[:3, 3] = Rb, p
             objs.append({"name": name, "mask_id": i + 1, "world_from_object": _pose_json(T),
-                         "camera_from_object": _pose_json(camera_from_world @ T)})
+                         "camera_from_object": _pose_json(camera_from_world @ T),
+                         "visible_px": int(visible_px[i + 1])})
         out.put_json("/gt/objects", t_ns, {"timestamp_ns": t_ns, "frame_index": self.frame, "objects": objs})
         g = ep.gripper
         out.put_json("/gt/gripper", t_ns, {
             "timestamp_ns": t_ns, "frame_index": self.frame,
             "world_from_tcp": _pose_json(world_from_tcp), "camera_from_tcp": _pose_json(camera_from_tcp),
-            "width_m": w, "finger_touch_n": [float(d.sensordata[a]) for a in g.touch_adr],
+            "width_m": w, "visible_px": int(visible_px[max(self.labels)]),
+            "finger_opening_m": list(robot.finger_openings(d, g)),
+            "finger_touch_n": [float(d.sensordata[a]) for a in g.touch_adr],
             "wrist_force_n": d.sensordata[g.force_adr:g.force_adr + 3].tolist(),
             "wrist_torque_nm": d.sensordata[g.torque_adr:g.torque_adr + 3].tolist()})
         self._contacts(t_ns)

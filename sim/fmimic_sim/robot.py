@@ -32,6 +32,7 @@ FINGER_THICKNESS = 0.012
 FINGER_DEPTH = 0.02  # along TCP x
 FINGER_TIP = 0.015  # fingertips lie this far past the TCP along the approach axis
 PALM_HALF = (0.03, 0.055, 0.015)
+FLANGE_RADIUS, FLANGE_HALF_H = 0.035, 0.02
 PALM_BOTTOM = FINGER_TIP - FINGER_LENGTH  # z of the palm's finger side in the TCP frame
 HOME_POS = np.array([0.0, 0.0, 0.32])
 
@@ -57,8 +58,8 @@ def add_gripper(scene: Scene, color=(0.85, 0.85, 0.88)) -> None:
     c = rgba(color)
     palm_z = PALM_BOTTOM - PALM_HALF[2]
     sub(hand, "geom", name="gripper_palm", type="box", pos=[0, 0, palm_z], size=PALM_HALF, rgba=c, mass=0)
-    sub(hand, "geom", name="gripper_flange", type="cylinder", pos=[0, 0, palm_z - PALM_HALF[2] - 0.02],
-        size=[0.035, 0.02], rgba=[0.3, 0.3, 0.32, 1], mass=0)
+    sub(hand, "geom", name="gripper_flange", type="cylinder", pos=[0, 0, palm_z - PALM_HALF[2] - FLANGE_HALF_H],
+        size=[FLANGE_RADIUS, FLANGE_HALF_H], rgba=[0.3, 0.3, 0.32, 1], mass=0)
     sub(hand, "site", name="gripper_wrist", pos=[0, 0, palm_z - PALM_HALF[2] - 0.04], size=[0.01])
     for j, side in zip(FINGER_JOINTS, (1, -1)):
         name = j.replace("_finger", "")
@@ -156,6 +157,12 @@ def width(data, idx: GripperIndex) -> float:
     return float(data.qpos[idx.qpos[6]] + data.qpos[idx.qpos[7]])
 
 
+def finger_openings(data, idx: GripperIndex) -> tuple[float, float]:
+    """How far the left (+y) and the right (−y) finger stand off the closing axis (their sum is
+    `width`)."""
+    return float(data.qpos[idx.qpos[6]]), float(data.qpos[idx.qpos[7]])
+
+
 def geometry_description() -> dict:
     """Gripper geometry for recordings (TCP frame, metres)."""
     return {
@@ -167,6 +174,9 @@ def geometry_description() -> dict:
         "fingertip_offset_m": FINGER_TIP,
         "palm_half_extents_m": list(PALM_HALF),
         "palm_bottom_z_m": PALM_BOTTOM,
+        "flange_radius_m": FLANGE_RADIUS,
+        "flange_half_height_m": FLANGE_HALF_H,
+        "flange_centre_z_m": PALM_BOTTOM - 2 * PALM_HALF[2] - FLANGE_HALF_H,
         "frame": "tcp: origin at the grasp centre, z along the approach (palm to fingertips), "
         "y along the finger closing axis",
     }
