@@ -1,6 +1,13 @@
 //! Evaluation of grounding against a sim recording's ground truth (`/gt/…` channels, which the
 //! pipeline itself never reads): object and gripper track errors, segments against the true
-//! contact events labelled by the same rule, and per-step timings.
+//! segments, and per-step timings.
+//!
+//! The true segments are video parsing's rule (the ε markers, γ, grasp, approach and sweep
+//! rules) on the true geometry (`true_geometry`), labelled by the reference labelling rule. A
+//! recording without that geometry (no shapes or no gripper description, no true poses) is
+//! scored against the sim's physical contact events instead (`/gt/contacts`): a tool that acts
+//! without touching (a brush skimming a pan) or a bead rattling in its cup reads differently
+//! there, so such a score measures the convention as well as the grounding.
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -13,7 +20,8 @@ use super::ground::{GroundingError, GroundingTimings};
 use super::object_model::ObjectModel;
 use super::object_symmetry::ObjectSymmetry;
 use super::subtask_recognition::{SubtaskLabel, subtask_request};
-use super::video_parsing::ContactInterval;
+use super::true_geometry::{Missing, true_intervals};
+use super::video_parsing::{ContactInterval, VideoParsingParams};
 use crate::ingest::{
     ChannelMap, FrameReader, IngestError, McapEvent, McapStream, read_demo_metadata,
 };
@@ -64,14 +72,37 @@ pub struct TrackErrors {
     pub tilt_deg: Stats,
 }
 
+/// What the segments were scored against.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum SegmentReference {
+    /// Video parsing on the true shapes at their true poses (`true_geometry`).
+    TrueGeometry,
+    /// The sim's physical contact events, for a recording without its geometry (`why`).
+    PhysicalContacts { why: String },
+}
+
 #[derive(Debug, Clone, Serialize)]
 pub struct SegmentScore {
+    pub reference: SegmentReference,
     pub count: usize,
     pub expected_count: usize,
     /// Largest |t_b − true t_b| and |t_e − true t_e| over matched segments, frames.
     pub boundary_error_frames_max: u64,
     /// Every segment matches the ground-truth one in order, phase, master and slave.
     pub labels_correct: bool,
+    /// The true segments, in order.
+    pub expected: Vec<SegmentSpan>,
+}
+
+/// A segment's frames and roles.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct SegmentSpan {
+    pub begin_frame: u64,
+    pub end_frame: u64,
+    pub phase: fmimic_shared::model::Phase,
+    pub master: String,
+    pub slave: String,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -159,7 +190,7 @@ pub fn true_contacts(path: &Path, demonstrator: &str) -> Result<Vec<ContactInter
     Ok(out)
 }
 
-/// The segments the ground truth implies: true contacts of the demonstrator and the objects
+/// The segments the physical contacts imply: true contacts of the demonstrator and the objects
 /// (not the table or background; object–object contacts present from the first frame are the
 /// scene's layout), labelled by the same rule as the pipeline.
 pub fn true_segments(
@@ -175,9 +206,18 @@ pub fn true_segments(
         .filter(|c| c.a == hand || c.b == hand || c.begin_frame > 0)
         .cloned()
         .collect();
-    // The true contacts labelled by the reference rule (the offline reasoner's), so that a
-    // score measures grounding, not a difference of convention.
-    let request = subtask_request(&kept, hand, task_text, fps);
+    labelled(&kept, hand, task_text, fps)
+}
+
+/// True intervals labelled by the reference rule (the offline reasoner's), so that a score
+/// measures grounding, not a difference of convention; in order of their first frame.
+pub fn labelled(
+    kept: &[ContactInterval],
+    hand: &str,
+    task_text: Option<&str>,
+    fps: f64,
+) -> Vec<SubtaskLabel> {
+    let request = subtask_request(kept, hand, task_text, fps);
     label_contacts(&request)
         .segments
         .into_iter()
@@ -191,6 +231,27 @@ pub fn true_segments(
             gathered: kept[s.contact].gathered.clone(),
         })
         .collect()
+}
+
+/// The true segments of a recording and what they come from: video parsing (with `params`)
+/// on its true geometry, else its physical contacts.
+pub fn expected_segments(
+    path: &Path,
+    hand: &str,
+    task_text: Option<&str>,
+    fps: f64,
+    params: &VideoParsingParams,
+) -> Result<(Vec<SubtaskLabel>, SegmentReference), GroundingError> {
+    Ok(match true_intervals(path, params)? {
+        Ok(intervals) => (
+            labelled(&intervals, hand, task_text, fps),
+            SegmentReference::TrueGeometry,
+        ),
+        Err(Missing(why)) => (
+            true_segments(&true_contacts(path, hand)?, hand, task_text, fps),
+            SegmentReference::PhysicalContacts { why },
+        ),
+    })
 }
 
 /// (estimate, ground truth) pose pairs.
@@ -258,13 +319,33 @@ fn symmetries(
 }
 
 /// Scores a grounded demo against the ground truth of its recording, whose topics `channels`
-/// names (the `/gt/…` ones included).
+/// names (the `/gt/…` ones included), with the default video parsing parameters.
 pub fn evaluate(
     path: &Path,
     demo: &GroundedDemo,
     timings: GroundingTimings,
     hand: &str,
     channels: &ChannelMap,
+) -> Result<GroundingEvaluation, GroundingError> {
+    evaluate_with(
+        path,
+        demo,
+        timings,
+        hand,
+        channels,
+        &VideoParsingParams::default(),
+    )
+}
+
+/// [`evaluate`] for a demo grounded with video parsing parameters `params` (the true segments
+/// follow the same rules).
+pub fn evaluate_with(
+    path: &Path,
+    demo: &GroundedDemo,
+    timings: GroundingTimings,
+    hand: &str,
+    channels: &ChannelMap,
+    params: &VideoParsingParams,
 ) -> Result<GroundingEvaluation, GroundingError> {
     // Ground truth per frame time (ns).
     let mut gt_objects: BTreeMap<u64, BTreeMap<String, Isometry3<f64>>> = BTreeMap::new();
@@ -311,12 +392,8 @@ pub fn evaluate(
         })
         .collect();
     let all: Vec<[f64; 5]> = per_object.values().flatten().copied().collect();
-    let expected = true_segments(
-        &true_contacts(path, hand)?,
-        hand,
-        demo.task_text.as_deref(),
-        demo.fps,
-    );
+    let (expected, reference) =
+        expected_segments(path, hand, demo.task_text.as_deref(), demo.fps, params)?;
     let mut boundary = 0u64;
     let mut correct = expected.len() == demo.segments.len();
     for (s, e) in demo.segments.iter().zip(&expected) {
@@ -336,10 +413,21 @@ pub fn evaluate(
             .collect(),
         gripper: errors(&gripper_pairs),
         segments: SegmentScore {
+            reference,
             count: demo.segments.len(),
             expected_count: expected.len(),
             boundary_error_frames_max: boundary,
             labels_correct: correct,
+            expected: expected
+                .iter()
+                .map(|e| SegmentSpan {
+                    begin_frame: e.begin_frame,
+                    end_frame: e.end_frame,
+                    phase: e.phase,
+                    master: e.master.clone(),
+                    slave: e.slave.clone(),
+                })
+                .collect(),
         },
         timing_s: timings,
     })

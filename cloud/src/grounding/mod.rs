@@ -15,10 +15,11 @@ pub mod se3;
 pub mod subtask_recognition;
 pub mod task_recognition;
 pub mod track_drawing;
+pub mod true_geometry;
 pub mod video_parsing;
 pub mod view_consistency;
 
-pub use evaluation::{GroundingEvaluation, evaluate};
+pub use evaluation::{GroundingEvaluation, SegmentReference, evaluate, evaluate_with};
 pub use ground::{
     GroundingError, GroundingParams, GroundingTimings, demo_metadata, demonstrator_entity, ground,
 };
@@ -38,6 +39,6 @@ pub use track_drawing::{
     Background, TrackDrawing, TrackDrawingError, draw_tracks, draw_tracks_with_channels,
 };
 pub use video_parsing::{
-    ContactInterval, VideoParser, VideoParsingError, VideoParsingParams, contact_markers,
-    parse_video,
+    ContactInterval, FrameMeasurement, VideoParser, VideoParsingError, VideoParsingParams,
+    contact_markers, parse_video,
 };
