@@ -1,10 +1,13 @@
 """Grounds a recorded demo of every sim task and variant and puts the table into docs/RESULTS.md.
 
     python infra/bench/grounding_results.py --fmimic target/release/fmimic [--width 320 --height 240 --fps 10]
-        [--seeds 0,1] [--tasks a,b] [--record-args "--depth-noise-mm 5 --occlude 0.2"] [--print-only]
+        [--seeds 0,1] [--tasks a,b] [--skip reach_target] [--record-args "--depth-noise-mm 5 --occlude 0.2"]
+        [--json-dir DIR] [--print-only]
 
 Each demo is recorded by the sim's scripted demonstrator (`fmimic sim record`), grounded by
-`fmimic ground --eval`, and scored against the recording's ground truth. The table replaces the
+`fmimic ground --eval`, and scored against the recording's ground truth: the segments against video
+parsing's own rules on the true geometry (the true shapes at their true poses), or against the
+sim's physical contacts where a recording lacks that geometry (the `reference` of each score). The table replaces the
 section "## Grounding on sim demos" of the results file (up to the next "## " heading); the
 rest of the file is kept.
 """
@@ -40,6 +43,9 @@ def main() -> int:
     ap.add_argument("--seed", type=int, default=None, help="one seed (same as --seeds N)")
     ap.add_argument("--seeds", default="0", help="comma-separated seeds: one demo per task, variant and seed")
     ap.add_argument("--tasks", default="", help="comma-separated tasks (default: all)")
+    ap.add_argument("--skip", default="reach_target",
+                    help="comma-separated tasks left out (default: reach_target, no objects and no segments)")
+    ap.add_argument("--json-dir", default="", help="keep each demo's `fmimic ground --eval` output here")
     ap.add_argument("--record-args", default="", help="further `fmimic sim record` flags, e.g. perturbations")
     ap.add_argument("--build", default="", help="the build the table was measured with (shown in the text)")
     ap.add_argument("--print-only", action="store_true", help="print the table, leave the results file")
@@ -54,6 +60,8 @@ def main() -> int:
         if unknown:
             ap.error(f"unknown tasks: {', '.join(unknown)}")
         tasks = [t for t in tasks if t["name"] in wanted]
+    skipped = {t for t in args.skip.split(",") if t}
+    tasks = [t for t in tasks if t["name"] not in skipped]
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for t in tasks:
@@ -64,8 +72,13 @@ def main() -> int:
                          "--width", str(args.width), "--height", str(args.height), "--fps", str(args.fps),
                          "--out", str(demo)] + shlex.split(args.record_args))
                     try:
-                        e = json.loads(run([args.fmimic, "--data", tmp, "ground", str(demo), "--eval"]
-                                           + (["--smooth"] if args.smooth else [])))
+                        text = run([args.fmimic, "--data", tmp, "ground", str(demo), "--eval"]
+                                   + (["--smooth"] if args.smooth else []))
+                        e = json.loads(text)
+                        if args.json_dir:
+                            keep = pathlib.Path(args.json_dir)
+                            keep.mkdir(parents=True, exist_ok=True)
+                            (keep / f"{t['name']}-{variant}-{seed}.json").write_text(text)
                     except RuntimeError as err:
                         rows.append((t["name"], variant, seed, None, str(err).splitlines()[-1][:80]))
                         continue
@@ -86,16 +99,20 @@ def main() -> int:
         "errors are over every frame of every segment in which the object is tracked. `t` and `rot` are taken "
         "modulo the object model's symmetry (a cup has no true rotation about its axis); `t raw` is the plain "
         "distance of the origins and `tilt` the angle between the estimated and the true z axes (a symmetric "
-        "object tracked as its turned-over copy shows there). Boundary errors are against the sim's physical "
-        "contact events.",
+        "object tracked as its turned-over copy shows there). True segments: video parsing's own rules (ε = 2 cm "
+        "markers, γ, grasp markers from the opening, approach markers, tool sweeps) on the true geometry — the "
+        "objects' shapes at their true poses and the gripper at its true pose and opening, each counted only in "
+        "the frames the camera sees it — labelled by the same rule as the pipeline (`evaluation::expected_segments`); "
+        "a recording without that geometry is scored against the sim's physical contacts (`ref` column). Boundary "
+        "errors are over the segments whose labels match the true segment at the same position.",
         "",
         "| task | variant | seed | segments (true) | labels right | boundary err max (frames) | object t med / p95 mm "
-        "| t raw med / p95 mm | rot med / p95 ° | tilt med / p95 ° | gripper t med mm | total s |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "| t raw med / p95 mm | rot med / p95 ° | tilt med / p95 ° | gripper t med mm | total s | ref |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for name, variant, seed, e, err in rows:
         if e is None:
-            section.append(f"| {name} | {variant} | {seed} | error: {err} | | | | | | | | |")
+            section.append(f"| {name} | {variant} | {seed} | error: {err} | | | | | | | | | |")
             continue
         s, tr, g = e["segments"], e["tracking"], e["gripper"]
         pair = lambda k: f"{fmt(tr[k]['median'])} / {fmt(tr[k]['p95'])}"  # noqa: E731
@@ -103,7 +120,8 @@ def main() -> int:
             f"| {name} | {variant} | {seed} | {s['count']} ({s['expected_count']}) | "
             f"{'yes' if s['labels_correct'] else 'no'} | {s['boundary_error_frames_max']} | "
             f"{pair('translation_mm')} | {pair('translation_raw_mm')} | {pair('rotation_deg')} | {pair('tilt_deg')} | "
-            f"{fmt(g['translation_mm']['median'])} | {e['timing_s']['total']:.2f} |"
+            f"{fmt(g['translation_mm']['median'])} | {e['timing_s']['total']:.2f} | "
+            f"{'geometry' if s.get('reference', {}).get('kind') == 'true_geometry' else 'contacts'} |"
         )
     ok = sum(1 for *_, e, _ in rows if e and e["segments"]["labels_correct"])
     within = sum(1 for *_, e, _ in rows if e and e["segments"]["labels_correct"]
