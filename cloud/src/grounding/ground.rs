@@ -25,7 +25,7 @@ use super::pose_smoothing::{PoseMeasurement, SmoothingError, SmoothingParams, sm
 use super::subtask_recognition::recognize_subtasks;
 use super::task_recognition::recognize_task;
 use super::video_parsing::{
-    VideoParser, VideoParsingError, VideoParsingParams, without_joint_contacts,
+    VideoParser, VideoParsingError, VideoParsingParams, fixed_objects, without_joint_contacts,
 };
 use crate::ingest::{
     ChannelMap, DemoMetadata, FrameReader, IngestError, ObjectDescription, read_demo_metadata,
@@ -197,7 +197,8 @@ pub fn ground(
     // One pass over the frames. Video parsing: contact markers t_b / t_e and segments (paper
     // eq. for t_b, t_e). The same pass keeps ξ_G and each object's observed points for
     // interaction estimation, so the recording is decoded once.
-    let mut parser = VideoParser::new(&metadata.mask_labels, params.video.clone())?;
+    let mut parser = VideoParser::new(&metadata.mask_labels, params.video.clone())?
+        .with_fixed(fixed_objects(&metadata));
     let candidates: Vec<&ObjectDescription> = metadata
         .objects
         .iter()

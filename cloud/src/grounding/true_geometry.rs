@@ -31,7 +31,8 @@ use parry3d::shape::SharedShape;
 use super::ground::GroundingError;
 use super::object_model::ObjectModel;
 use super::video_parsing::{
-    ContactInterval, FrameMeasurement, VideoParser, VideoParsingParams, without_joint_contacts,
+    ContactInterval, FrameMeasurement, VideoParser, VideoParsingParams, fixed_objects,
+    without_joint_contacts,
 };
 use crate::ingest::{
     IngestError, McapEvent, McapStream, ObjectDescription, PieceShape, read_demo_metadata,
@@ -477,7 +478,8 @@ pub fn true_intervals(
         path: path.to_owned(),
         reason: format!("gripper description: {reason}"),
     })?;
-    let mut parser = VideoParser::new(&metadata.mask_labels, params.clone())?;
+    let mut parser = VideoParser::new(&metadata.mask_labels, params.clone())?
+        .with_fixed(fixed_objects(&metadata));
     let names: Vec<String> = parser.entity_names().map(str::to_owned).collect();
     // The objects' pieces; the hand (entity 0) is posed per frame.
     let mut shapes: Vec<TrueShape> = Vec::with_capacity(names.len());

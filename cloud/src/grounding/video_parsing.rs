@@ -47,7 +47,10 @@
 //! kept contacts with other objects are chained into strokes (a contact that begins at most
 //! `sweep_join_s` after the stroke so far ends belongs to it). A partner is *moved* by a contact
 //! when its cloud's centroid, last seen at or before t_b and first seen at or after t_e, moved
-//! more than ε; the others stay put. When the tool moved at least two distinct objects in the
+//! more than ε; the others stay put. An object the recording describes as fixed to the world
+//! (a mark on the table, a cabinet: [`VideoParser::with_fixed`]) always stays put: the tool and
+//! the objects it pushes hide part of it, and the centroid of what is left of it shifts (by
+//! 3 cm for a sweep's 20 cm target zone half hidden by the brush). When the tool moved at least two distinct objects in the
 //! hold and touched one that stays put, that one is the region the objects are pushed to (the
 //! one touched longest over the hold; the latest of a tie): each stroke that moved an object
 //! becomes one interval of the tool with the region, from the stroke's first t_b to its last
@@ -462,6 +465,8 @@ pub struct VideoParser {
     centroids: Vec<Vec<Option<Point3<f64>>>>,
     /// Log time of each frame, nanoseconds.
     times_ns: Vec<u64>,
+    /// Per entity: fixed to the world (never moved by a contact, see the module docs).
+    fixed: Vec<bool>,
 }
 
 impl VideoParser {
@@ -545,8 +550,22 @@ impl VideoParser {
             extents_m: vec![0.0; entities.len()],
             centroids: vec![Vec::new(); entities.len()],
             times_ns: Vec::new(),
+            fixed: vec![false; entities.len()],
             entities,
         })
+    }
+
+    /// Marks the entities named by `fixed` (objects whose joint is `fixed`) as fixed to the
+    /// world: a tool's contact never moves them.
+    pub fn with_fixed<'a>(mut self, fixed: impl IntoIterator<Item = &'a str>) -> Self {
+        for name in fixed {
+            for (k, (_, entity)) in self.entities.iter().enumerate() {
+                if entity == name {
+                    self.fixed[k] = true;
+                }
+            }
+        }
+        self
     }
 
     /// The entity names of interest, the hand first.
@@ -834,8 +853,9 @@ impl VideoParser {
                     .map(|&k| {
                         let (a, b, t_b, t_e) = contacts[k];
                         let partner = if a == held { b } else { a };
-                        let moved = displacement(&self.centroids[partner], t_b, t_e)
-                            .is_some_and(|d| d > self.params.epsilon_m);
+                        let moved = !self.fixed[partner]
+                            && displacement(&self.centroids[partner], t_b, t_e)
+                                .is_some_and(|d| d > self.params.epsilon_m);
                         ToolContact {
                             partner,
                             t_b,
@@ -915,13 +935,23 @@ pub fn without_joint_contacts(
         .collect()
 }
 
+/// The objects of a recording fixed to the world (joint `fixed`).
+pub fn fixed_objects(metadata: &crate::ingest::DemoMetadata) -> impl Iterator<Item = &str> {
+    metadata
+        .objects
+        .iter()
+        .filter(|o| o.joint == "fixed")
+        .map(|o| o.name.as_str())
+}
+
 /// Parses a recorded demo (never reads the ground truth).
 pub fn parse_video(
     path: &Path,
     params: VideoParsingParams,
 ) -> Result<Vec<ContactInterval>, VideoParsingError> {
     let metadata = crate::ingest::read_demo_metadata(path)?;
-    let mut parser = VideoParser::new(&metadata.mask_labels, params)?;
+    let mut parser =
+        VideoParser::new(&metadata.mask_labels, params)?.with_fixed(fixed_objects(&metadata));
     for frame in FrameReader::open(path, ChannelMap::default(), false)? {
         parser.push(&frame?)?;
     }
@@ -1217,6 +1247,125 @@ mod tests {
             spans,
             [("gripper", "source", 2, 11), ("source", "target", 8, 11)]
         );
+    }
+
+    /// An interval as (a, b, t_b, t_e, gathered).
+    type Span = (String, String, u64, u64, Vec<String>);
+
+    /// A brush grasped at frame 2 sweeps two crumbs onto a zone (contacts 6–12, 7–12, 9–13):
+    /// the crumbs' centroids move 10 cm; the zone's shifts 3 cm as the brush hides part of it.
+    fn sweep(fixed: &[&str]) -> Result<Vec<Span>, VideoParsingError> {
+        let labels: BTreeMap<u16, String> = [
+            (1, "zone"),
+            (2, "crumb0"),
+            (3, "crumb1"),
+            (4, "brush"),
+            (5, "gripper"),
+        ]
+        .into_iter()
+        .map(|(id, n)| (id, n.to_owned()))
+        .collect();
+        let mut parser = VideoParser::new(&labels, VideoParsingParams::default())?
+            .with_fixed(fixed.iter().copied());
+        let names: Vec<String> = parser.entity_names().map(str::to_owned).collect();
+        let pairs: Vec<(String, String)> = parser
+            .pairs()
+            .map(|(a, b)| (names[a].clone(), names[b].clone()))
+            .collect();
+        for t in 0..20u64 {
+            let within = |range: std::ops::Range<u64>| if range.contains(&t) { 0.0 } else { 1.0 };
+            let distances_m = pairs
+                .iter()
+                .map(|(a, b)| match (a.as_str(), b.as_str()) {
+                    ("brush", "gripper") => within(1..20),
+                    ("brush", "crumb0") | ("crumb0", "brush") => within(6..12),
+                    ("brush", "crumb1") | ("crumb1", "brush") => within(7..12),
+                    ("brush", "zone") => within(9..13),
+                    _ => 1.0,
+                })
+                .collect();
+            let centroids = names
+                .iter()
+                .map(|n| {
+                    let x = match n.as_str() {
+                        "crumb0" | "crumb1" => 0.1 * ((t.clamp(6, 12) - 6) as f64 / 6.0),
+                        "zone" if t >= 13 => 0.03,
+                        _ => 0.0,
+                    };
+                    Some(Point3::new(x, 0.0, 0.0))
+                })
+                .collect();
+            parser.push_measurement(FrameMeasurement {
+                index: t,
+                log_time_ns: t * 100_000_000,
+                distances_m,
+                extents_m: vec![0.05; names.len()],
+                centroids,
+                hand_position: Some(Point3::new(0.02 * t as f64, 0.0, 0.0)),
+                opening_m: Some(if t < 2 { 0.08 } else { 0.03 }),
+            })?;
+        }
+        Ok(parser
+            .finish()?
+            .into_iter()
+            .map(|i| (i.a, i.b, i.begin_frame, i.end_frame, i.gathered))
+            .collect())
+    }
+
+    #[test]
+    fn a_fixed_zone_half_hidden_by_the_brush_still_receives_the_sweep() {
+        let crumbs = vec!["crumb0".to_owned(), "crumb1".to_owned()];
+        let grasp = ("brush".to_owned(), "gripper".to_owned(), 2, 19, Vec::new());
+        assert_eq!(
+            sweep(&["zone"]).unwrap(),
+            vec![
+                grasp.clone(),
+                ("brush".to_owned(), "zone".to_owned(), 6, 13, crumbs)
+            ]
+        );
+        // Not known to be fixed, the zone seems moved: no region, one contact per object.
+        let spans: Vec<(String, String)> = sweep(&[])
+            .unwrap()
+            .into_iter()
+            .map(|(a, b, ..)| (a, b))
+            .collect();
+        assert_eq!(spans.len(), 4, "{spans:?}");
+        assert!(spans.contains(&("brush".to_owned(), "crumb0".to_owned())));
+    }
+
+    #[test]
+    fn a_measurement_of_the_wrong_shape_is_an_error() {
+        let mut parser = VideoParser::new(&labels(), VideoParsingParams::default()).unwrap();
+        let m = FrameMeasurement {
+            index: 0,
+            log_time_ns: 0,
+            distances_m: vec![0.1, 0.2],
+            extents_m: vec![0.0; 2],
+            centroids: vec![None; 2],
+            hand_position: None,
+            opening_m: None,
+        };
+        assert!(matches!(
+            parser.push_measurement(m.clone()),
+            Err(VideoParsingError::MeasurementShape {
+                distances: 2,
+                pairs: 1,
+                ..
+            })
+        ));
+        parser
+            .push_measurement(FrameMeasurement {
+                distances_m: vec![0.1],
+                ..m.clone()
+            })
+            .unwrap();
+        assert!(matches!(
+            parser.push_measurement(FrameMeasurement {
+                distances_m: vec![0.1],
+                ..m
+            }),
+            Err(VideoParsingError::FrameOrder { .. })
+        ));
     }
 
     fn labels() -> BTreeMap<u16, String> {
