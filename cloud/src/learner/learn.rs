@@ -29,7 +29,9 @@ use super::manipulation_constraints::{
     ManipulationDemo, ProgramCheckParams, learn_manipulation_constraints,
 };
 use super::object_properties::{gripper_properties, properties};
-use super::object_symmetry::{common_symmetry, model_flip, model_symmetry, model_yaw_copy};
+use super::object_symmetry::{
+    common_symmetry, model_flip, model_symmetry, model_yaw_copies, model_yaw_copy,
+};
 use super::reach::{ReachParams, with_reach_segment};
 use super::symmetric_turn::{align_copies, align_to_first, lone_half_turn, turns_about_z};
 use crate::grounding::ObjectModel;
@@ -489,19 +491,29 @@ fn learn_prepared(
                         // … or put on the copy of a master or slave that a half turn keeps (its own,
                         // `symmetric_turn::lone_half_turn`, or one about its box's centre the tracker may
                         // have fitted, `object_symmetry::model_yaw_copy`) where the motion says so.
-                        let copies = |name: &str| -> Vec<Option<Isometry3<f64>>> {
+                        // (An object with no symmetry of its own: each turn about its box's
+                        // vertical that keeps its model, `object_symmetry::model_yaw_copies` — a
+                        // square board's quarter turns too.)
+                        let copies = |name: &str| -> Vec<Vec<Isometry3<f64>>> {
                             views
                                 .iter()
                                 .map(|(d, _)| {
                                     if about_z(name) {
-                                        return None;
+                                        return vec![];
                                     }
-                                    half_turn(name).or_else(|| {
-                                        demos[*d]
-                                            .models
-                                            .get(name)
+                                    if let Some(h) = half_turn(name) {
+                                        return vec![h];
+                                    }
+                                    let model = demos[*d].models.get(name);
+                                    if symmetric.contains_key(name) {
+                                        return model
                                             .and_then(|m| model_yaw_copy(&m.points_in_object))
-                                    })
+                                            .into_iter()
+                                            .collect();
+                                    }
+                                    model
+                                        .map(|m| model_yaw_copies(&m.points_in_object))
+                                        .unwrap_or_default()
                                 })
                                 .collect()
                         };

@@ -244,6 +244,41 @@ pub fn model_yaw_copy(model: &PointCloud) -> Option<Isometry3<f64>> {
     })
 }
 
+/// Every turn about the vertical through the centre of the model's bounding box that keeps
+/// the model within `FLIP_AMBIGUITY_M` (`object_from_copy`): the half turn, and the quarter
+/// turns when the box's footprint is square. For an object the learner found no symmetry of
+/// (the caller's business): a square board whose quarter turns fit everywhere but at its hole,
+/// which the tracker fitted turned on two of five peg demos; a flat mark off its origin.
+pub fn model_yaw_copies(model: &PointCloud) -> Vec<Isometry3<f64>> {
+    let points = &model.points;
+    let Some((lo, hi)) = model.bounds() else {
+        return Vec::new();
+    };
+    let Ok(tree) = KdTree3::new(points) else {
+        return Vec::new();
+    };
+    let surface = Surface {
+        tree,
+        points,
+        normals: None,
+    };
+    let centre = Point3::new((lo.x + hi.x) / 2.0, (lo.y + hi.y) / 2.0, 0.0);
+    let square = ((hi.x - lo.x) - (hi.y - lo.y)).abs() <= FLIP_AMBIGUITY_M / 2.0;
+    let quarter = std::f64::consts::FRAC_PI_2;
+    [1.0, 2.0, 3.0]
+        .into_iter()
+        .filter(|k| square || *k == 2.0)
+        .filter_map(|k| {
+            let turn = UnitQuaternion::from_scaled_axis(Vector3::z() * (k * quarter));
+            maps_onto_model(&surface, points, &centre, &turn, FLIP_AMBIGUITY_M).then(|| {
+                Translation3::from(centre.coords)
+                    * Isometry3::from_parts(Translation3::identity(), turn)
+                    * Translation3::from(-centre.coords)
+            })
+        })
+        .collect()
+}
+
 /// Whether the object's z axis points away from `up` (both in the world frame).
 pub fn upside_down(world_from_object: &Isometry3<f64>, up: &Vector3<f64>) -> bool {
     (world_from_object.rotation * Vector3::z()).dot(up) < 0.0
@@ -338,6 +373,25 @@ mod tests {
                 (i as f64 + 0.5) / n as f64,
             )
         })
+    }
+
+    #[test]
+    fn a_square_board_with_a_hole_off_its_centre_has_three_turned_copies_a_long_mark_one() {
+        // A 9 × 9 cm board top with a 2 cm hole near one corner.
+        let board: Vec<Point3<f64>> = golden(4000)
+            .map(|(u, v)| Point3::new(-0.045 + 0.09 * u, -0.045 + 0.09 * v, 0.025))
+            .filter(|p| (p.x - 0.015).hypot(p.y - 0.015) > 0.01)
+            .collect();
+        let copies = model_yaw_copies(&model(board));
+        assert_eq!(copies.len(), 3, "{copies:?}");
+        // The first is the quarter turn about the board's centre (the samples' box, within 0.1 mm).
+        let p = copies[0] * Point3::new(0.04, 0.0, 0.025);
+        assert!((p - Point3::new(0.0, 0.04, 0.025)).norm() < 1e-4, "{p}");
+        // A long mark: the half turn alone.
+        let mark: Vec<Point3<f64>> = golden(3000)
+            .map(|(u, v)| Point3::new(0.03 + 0.08 * u, -0.08 + 0.16 * v, 0.001))
+            .collect();
+        assert_eq!(model_yaw_copies(&model(mark)).len(), 1);
     }
 
     #[test]

@@ -108,8 +108,8 @@ pub fn reframed(
 }
 
 /// Every demo after the first with ℱ_m and ℱ_s on whichever copy of its master and slave
-/// (`object_from_copy`, [`super::object_symmetry::model_yaw_copy`]; the object itself or its
-/// copy) brings its constrained motion closest to the first's: the tracker may have fitted
+/// (`object_from_copy`, [`super::object_symmetry::model_yaw_copies`]; the object itself or
+/// one of its copies) brings its constrained motion closest to the first's: the tracker may have fitted
 /// either copy of such an object in each demo, and the motion tells which one the demonstrator
 /// treated as the first demo's. `None` for an object without a copy.
 /// The motion is compared by its path and its orientation (`COPY_ROTATION_WEIGHT_M_PER_RAD`): a
@@ -119,8 +119,8 @@ pub fn reframed(
 /// slave's.
 pub fn align_copies(
     demos: Vec<ManipulationInteraction>,
-    master_copies: &[Option<Isometry3<f64>>],
-    slave_copies: &[Option<Isometry3<f64>>],
+    master_copies: &[Vec<Isometry3<f64>>],
+    slave_copies: &[Vec<Isometry3<f64>>],
 ) -> Vec<ManipulationInteraction> {
     let Some(first) = demos.first().cloned() else {
         return demos;
@@ -128,9 +128,9 @@ pub fn align_copies(
     let reference = constrained_part(&first.waypoints);
     let reference_rotation = mean_rotation(&rotations(&reference));
     let reference = positions(&reference);
-    let options = |copy: Option<&Option<Isometry3<f64>>>| {
+    let options = |copies: Option<&Vec<Isometry3<f64>>>| {
         let mut o = vec![Isometry3::identity()];
-        o.extend(copy.copied().flatten());
+        o.extend(copies.into_iter().flatten().copied());
         o
     };
     demos
@@ -290,8 +290,8 @@ mod tests {
         assert!(before > 0.02, "{before}");
         let aligned = align_copies(
             vec![first.clone(), seen.clone()],
-            &[None, Some(copy)],
-            &[None, None],
+            &[vec![], vec![copy]],
+            &[vec![], vec![]],
         );
         let after = path_distance(
             &positions(&aligned[1].waypoints),
@@ -305,7 +305,11 @@ mod tests {
                 < 1e-9
         );
         // Without a copy, the demo is kept as it is.
-        let kept = align_copies(vec![first, seen.clone()], &[None, None], &[None, None]);
+        let kept = align_copies(
+            vec![first, seen.clone()],
+            &[vec![], vec![]],
+            &[vec![], vec![]],
+        );
         assert_eq!(kept[1], seen);
     }
 
