@@ -72,6 +72,9 @@ pub struct GraspInteraction {
     pub object_from_gripper: Isometry3<f64>,
     /// The approach: the gripper in the grasp frame, ending at the identity.
     pub approach: Vec<Waypoint>,
+    /// The tracked hand's frame to the grasp frame's (`grasp_seating`; the identity until
+    /// seated): the hand's later poses are seated by it too.
+    pub hand_from_grasp: Isometry3<f64>,
 }
 
 /// A manipulation: keypoint frames and waypoints χ.
@@ -381,6 +384,7 @@ pub fn grasp_interaction(
         frame,
         object_from_gripper,
         approach: compress(&approach, params)?,
+        hand_from_grasp: Isometry3::identity(),
     })
 }
 
@@ -398,7 +402,7 @@ pub fn held_motion(
     let poses: Vec<TimedPose> = frames_between(hand, grasp.frame, s.end_frame)
         .map(|(_, p)| TimedPose {
             t_s: p.t_s,
-            pose: grasp_from_camera * p.pose,
+            pose: grasp_from_camera * p.pose * grasp.hand_from_grasp,
         })
         .collect();
     let length: f64 = poses

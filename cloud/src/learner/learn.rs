@@ -19,6 +19,7 @@ use fmimic_shared::validate::Validate;
 use super::LearnError;
 use super::grasp_constraints::grasp_region;
 use super::grasp_opening::grasp_opening_m;
+use super::grasp_seating::seated;
 use super::hand_opening::OpeningTrack;
 use super::held_object::prepare_demo;
 use super::keypoint_waypoint_extraction::{
@@ -338,9 +339,18 @@ fn learn_prepared(
         let id = |text: &str, k: usize| format!("{task_slug}.{k}-{}", skill_slug(text));
         match segment.phase {
             Phase::Grasp => {
+                // Each demo's grasp seated for the robot's fingers on that demo's model.
                 let grasps: Vec<(usize, GraspInteraction)> = views
                     .iter()
-                    .map(|(d, v)| grasp_interaction(v, ex).map(|g| (*d, g)))
+                    .map(|(d, v)| {
+                        grasp_interaction(v, ex).map(|g| {
+                            let g = match demos[*d].models.get(&segment.master) {
+                                Some(m) => seated(g, &m.points_in_object.points).0,
+                                None => g,
+                            };
+                            (*d, g)
+                        })
+                    })
                     .collect::<Result<_, _>>()?;
                 let master = objects.get(0, &segment.master, first.hand)?;
                 let frames: Vec<KeypointFrame> = grasps

@@ -7,6 +7,7 @@ pub mod constrained_motion;
 mod error;
 pub mod grasp_constraints;
 pub mod grasp_opening;
+pub mod grasp_seating;
 pub mod hand_opening;
 mod held_object;
 pub mod keypoint_waypoint_extraction;
