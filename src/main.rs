@@ -392,7 +392,7 @@ fn run(cli: Cli) -> Result<ExitCode> {
                 .with_context(|| format!("{}: not a learned task", skills.display()))?;
             let text = std::fs::read_to_string(&scene)
                 .with_context(|| format!("reading {}", scene.display()))?;
-            let scene: Vec<fmimic_edge::adapter::SceneObject> = serde_json::from_str(&text)
+            let scene = scene_of_json(&text)
                 .with_context(|| format!("{}: not a scene", scene.display()))?;
             let checked = fmimic_edge::executor::checked_open_loop_plan(
                 &task.skills,
@@ -412,6 +412,13 @@ fn run(cli: Cli) -> Result<ExitCode> {
                     "steps": &checked.plan.steps,
                     "skill_starts": &checked.plan.skill_starts,
                     "symmetry_turns_rad": &checked.symmetry_turns,
+                    "perceived_symmetries": scene
+                        .iter()
+                        .filter_map(|o| {
+                            let s = o.properties.as_ref()?.perceived_symmetry.as_ref()?;
+                            Some((o.name.clone(), s.clone()))
+                        })
+                        .collect::<std::collections::BTreeMap<_, _>>(),
                     "plans_checked": checked.plans_checked,
                     "infeasible_as_given": &checked.infeasible_as_given,
                     "feasibility": {
@@ -573,6 +580,36 @@ fn run(cli: Cli) -> Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
     }
+}
+
+/// The objects of a `fmimic skill plan` scene: `{name, world_from_object, properties?,
+/// model?}`, where `model` is the mesh the robot perceives the object with (`ObjectMesh` JSON),
+/// read as the executor reads a robot's `object_boxes`: into the properties' perceived
+/// symmetry.
+fn scene_of_json(text: &str) -> Result<Vec<fmimic_edge::adapter::SceneObject>> {
+    let values: Vec<serde_json::Value> = serde_json::from_str(text)?;
+    values
+        .into_iter()
+        .enumerate()
+        .map(|(i, mut value)| {
+            let model = value.as_object_mut().and_then(|o| o.remove("model"));
+            let mut object: fmimic_edge::adapter::SceneObject =
+                serde_json::from_value(value).with_context(|| format!("object {i}"))?;
+            if let Some(model) = model {
+                let mesh: fmimic_shared::model::ObjectMesh = serde_json::from_value(model)
+                    .with_context(|| format!("object {i} ({}): model", object.name))?;
+                fmimic_shared::validate::Validate::validate(&mesh)
+                    .with_context(|| format!("object {i} ({}): model", object.name))?;
+                let symmetry = fmimic_shared::model::model_symmetry::mesh_symmetry(&mesh)
+                    .with_context(|| format!("object {i} ({}): model", object.name))?;
+                let Some(properties) = object.properties.as_mut() else {
+                    bail!("object {i} ({}): a model without properties", object.name);
+                };
+                properties.perceived_symmetry = Some(symmetry);
+            }
+            Ok(object)
+        })
+        .collect()
 }
 
 fn msg(command: MsgCommand) -> Result<ExitCode> {

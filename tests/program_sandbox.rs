@@ -23,6 +23,7 @@ fn inputs() -> ProgramInputs {
         bbox_size_m: size,
         object_from_bbox: Isometry3::identity(),
         mesh: None,
+        perceived_symmetry: None,
     };
     ProgramInputs {
         master: object("plate", [0.24, 0.18, 0.02]),

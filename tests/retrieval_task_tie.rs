@@ -20,6 +20,7 @@ fn brush() -> ObjectProperties {
         bbox_size_m: [0.07, 0.024, 0.06],
         object_from_bbox: Isometry3::translation(0.0, 0.0, 0.03),
         mesh: None,
+        perceived_symmetry: None,
     }
 }
 
@@ -39,6 +40,7 @@ fn grasp(skill_id: &str, task: &str) -> SkillRecord {
                 bbox_size_m: [0.02, 0.08, 0.05],
                 object_from_bbox: Isometry3::identity(),
                 mesh: None,
+                perceived_symmetry: None,
             },
             keypoint_frames: vec![],
             demo_waypoints: vec![],
@@ -55,6 +57,7 @@ fn grasp(skill_id: &str, task: &str) -> SkillRecord {
             program_error: None,
             open_width_m: None,
             symmetries: BTreeMap::new(),
+            mating_turns: BTreeMap::new(),
             gathered: vec![],
         },
     }

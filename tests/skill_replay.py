@@ -4,9 +4,9 @@
 For each task: record N scripted demos (seen variant, seeds 0..N-1), learn them with
 `fmimic learn`, then for each evaluation seed reset the simulated robot, read the true object
 poses from it (perception noise off), ask `fmimic skill plan` for the open-loop plan on that
-scene (with the object boxes the edge would perceive, from the bridge's `object_boxes`), send
-every step as a bridge command (`set_gripper`, `move_to`) and ask the task's
-success predicate. Prints a table (or JSON) of success per task and number of demos.
+scene (with the object boxes and models the edge would perceive, from the bridge's
+`object_boxes`), send every step as a bridge command (`set_gripper`, `move_to`) and ask the
+task's success predicate. Prints a table (or JSON) of success per task and number of demos.
 
     python tests/skill_replay.py --fmimic target/release/fmimic --tasks pick_up_cup --demos 1,5 --episodes 20
 
@@ -60,12 +60,23 @@ def perceived_properties(boxes: dict) -> dict[str, dict]:
             for b in boxes["objects"]}
 
 
-def scene_of(observation: dict, properties: dict[str, dict]) -> list[dict]:
+def perceived_models(boxes: dict) -> dict[str, dict]:
+    """The models the robot perceives its objects with (`object_boxes`' `model`), by name, as
+    `ObjectMesh` JSON."""
+    return {b["name"]: {"schema_version": b["model"]["schema_version"],
+                        "vertices": p.unpack_f64(b["model"]["vertices"]).reshape(-1, 3).tolist(),
+                        "triangles": b["model"]["triangles"]}
+            for b in boxes["objects"] if b.get("model")}
+
+
+def scene_of(observation: dict, properties: dict[str, dict], models: dict[str, dict] | None = None) -> list[dict]:
     scene = []
     for o in observation["objects"]:
         obj = {"name": o["name"], "world_from_object": pose_json(o["world_from_object"])}
         if o["name"] in properties:
             obj["properties"] = properties[o["name"]]
+            if models and o["name"] in models:
+                obj["model"] = models[o["name"]]
         scene.append(obj)
     return scene
 
@@ -76,7 +87,7 @@ def run_episode(fmimic: str, learned: Path, task: str, seed: int, work: Path) ->
     scene_path = work / f"scene-{seed}.json"
     # The boxes the edge would ask the robot for (`object_boxes`), as it perceives them.
     boxes = sim.handle({"command": "object_boxes"})["object_boxes"]
-    scene_path.write_text(json.dumps(scene_of(obs, perceived_properties(boxes))))
+    scene_path.write_text(json.dumps(scene_of(obs, perceived_properties(boxes), perceived_models(boxes))))
     planned = subprocess.run([fmimic, "skill", "plan", "--skills", str(learned), "--scene", str(scene_path), "--json"],
                              capture_output=True, text=True)
     if planned.returncode != 0:

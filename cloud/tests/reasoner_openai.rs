@@ -67,6 +67,7 @@ fn object(name: &str, size: [f64; 3]) -> ObjectProperties {
         bbox_size_m: size,
         object_from_bbox: Isometry3::identity(),
         mesh: None,
+        perceived_symmetry: None,
     }
 }
 

@@ -39,6 +39,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         bbox_size_m: size,
         object_from_bbox: Isometry3::identity(),
         mesh: None,
+        perceived_symmetry: None,
     };
     let inputs = ProgramInputs {
         master: object("plate", [0.24, 0.18, 0.02]),

@@ -165,6 +165,86 @@ def object_box(model, name: str) -> tuple[np.ndarray, np.ndarray]:
     return hi - lo, (lo + hi) / 2.0
 
 
+def _uv_sphere(n_around: int = 16, n_up: int = 8) -> tuple[np.ndarray, np.ndarray]:
+    """A unit sphere's vertices and triangles (poles plus rings)."""
+    verts = [[0.0, 0.0, 1.0]]
+    for i in range(1, n_up):
+        th = math.pi * i / n_up
+        for j in range(n_around):
+            ph = 2 * math.pi * j / n_around
+            verts.append([math.sin(th) * math.cos(ph), math.sin(th) * math.sin(ph), math.cos(th)])
+    verts.append([0.0, 0.0, -1.0])
+    faces, last = [], len(verts) - 1
+    ring = lambda i, j: 1 + (i - 1) * n_around + j % n_around  # noqa: E731
+    for j in range(n_around):
+        faces.append([0, ring(1, j), ring(1, j + 1)])
+        faces.append([last, ring(n_up - 1, j + 1), ring(n_up - 1, j)])
+        for i in range(1, n_up - 1):
+            a, b, c, d = ring(i, j), ring(i, j + 1), ring(i + 1, j + 1), ring(i + 1, j)
+            faces += [[a, d, c], [a, c, b]]
+    return np.array(verts), np.array(faces)
+
+
+def _geom_mesh(model, g: int) -> tuple[np.ndarray, np.ndarray] | None:
+    """The geom's surface as (vertices in the geom frame, triangles); `None` for a plane."""
+    t = int(model.geom_type[g])
+    size = model.geom_size[g]
+    G = mujoco.mjtGeom
+    if t == G.mjGEOM_MESH:
+        m = model.geom_dataid[g]
+        va, vn = model.mesh_vertadr[m], model.mesh_vertnum[m]
+        fa, fn = model.mesh_faceadr[m], model.mesh_facenum[m]
+        return model.mesh_vert[va:va + vn].astype(float), model.mesh_face[fa:fa + fn].astype(int)
+    if t == G.mjGEOM_BOX:
+        v = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], float) * size[:3]
+        f = [[0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5, 1],
+             [2, 3, 7], [2, 7, 6], [0, 2, 6], [0, 6, 4], [1, 5, 7], [1, 7, 3]]
+        return v, np.array(f)
+    if t == G.mjGEOM_CYLINDER:
+        a = np.linspace(0.0, 2.0 * math.pi, _RING, endpoint=False)
+        ring = np.stack([size[0] * np.cos(a), size[0] * np.sin(a)], axis=1)
+        v = np.concatenate([np.column_stack([ring, np.full(_RING, z)]) for z in (-size[1], size[1])]
+                           + [np.array([[0, 0, -size[1]], [0, 0, size[1]]])])
+        f = []
+        for j in range(_RING):
+            k = (j + 1) % _RING
+            f += [[j, k, _RING + k], [j, _RING + k, _RING + j], [2 * _RING, k, j], [2 * _RING + 1, _RING + j, _RING + k]]
+        return v, np.array(f)
+    if t in (G.mjGEOM_SPHERE, G.mjGEOM_ELLIPSOID):
+        v, f = _uv_sphere()
+        return v * (size[:3] if t == G.mjGEOM_ELLIPSOID else size[0]), f
+    if t == G.mjGEOM_CAPSULE:
+        v, f = _uv_sphere()
+        v = v * size[0]
+        v[:, 2] += np.where(v[:, 2] >= 0, size[1], -size[1])  # the hemispheres pulled apart
+        return v, f
+    return None
+
+
+def object_model(model, name: str) -> dict:
+    """The object's colliding geoms (all if none collides; a plane left out) as one triangle
+    mesh in its body frame, as `ObjectMesh` — the model the robot's perception would track it
+    with."""
+    b = model.body(name).id
+    geoms = [g for g in range(model.ngeom)
+             if model.geom_bodyid[g] == b and int(model.geom_type[g]) != mujoco.mjtGeom.mjGEOM_PLANE]
+    geoms = [g for g in geoms if model.geom_contype[g] or model.geom_conaffinity[g]] or geoms
+    verts, faces = [], []
+    for g in geoms:
+        piece = _geom_mesh(model, g)
+        if piece is None:
+            continue
+        R = np.empty(9)
+        mujoco.mju_quat2Mat(R, model.geom_quat[g])
+        v = piece[0] @ R.reshape(3, 3).T + model.geom_pos[g]
+        faces.append(piece[1] + sum(len(x) for x in verts))
+        verts.append(v)
+    if not verts:
+        raise SimError(f"object {name}: no geometry to model")
+    return {"schema_version": 1, "vertices": p.pack_f64(np.concatenate(verts).ravel()),
+            "triangles": np.concatenate(faces).astype(int).tolist()}
+
+
 class RobotSim:
     """One simulated robot: the episode, its perception noise, and the command handlers."""
 
@@ -200,7 +280,8 @@ class RobotSim:
         for name in self.ep.objects:
             size, centre = object_box(self.ep.model, name)
             self.boxes.append({"name": name, "bbox_size_m": [float(x) for x in size],
-                               "object_from_bbox": p.pack_pose(centre, [0.0, 0.0, 0.0, 1.0])})
+                               "object_from_bbox": p.pack_pose(centre, [0.0, 0.0, 0.0, 1.0]),
+                               "model": object_model(self.ep.model, name)})
         return {"observation": self.observation()}
 
     def cmd_observe(self, _f: dict) -> dict:

@@ -275,6 +275,23 @@ def test_object_boxes_bound_each_objects_geoms_in_its_body_frame():
     assert _object_boxes(sim, 4) == boxes
 
 
+def test_object_boxes_carry_the_model_each_object_is_perceived_with():
+    sim = RobotSim(BridgeConfig("r_models"))
+    for task, seed in (("peg_insertion", 1000), ("put_fruit_on_plate", 3), ("pick_up_cup", 2)):
+        _reply(handle_bytes(sim, _request(1, {"reset": {"task": task, "variant": "seen", "seed": seed}})))
+        for name, box in _object_boxes(sim, 2).items():
+            model = box["model"]
+            assert model["schema_version"] == 1
+            v = p.unpack_f64(model["vertices"]).reshape(-1, 3)
+            tri = np.array(model["triangles"])
+            assert tri.ndim == 2 and tri.shape[1] == 3 and 0 <= tri.min() and tri.max() < len(v), name
+            # The model's bounds are the box (spheres and cylinders as polyhedra inside it).
+            t, _ = p.unpack_pose(box["object_from_bbox"])
+            lo, hi = t - np.array(box["bbox_size_m"]) / 2, t + np.array(box["bbox_size_m"]) / 2
+            assert np.all(v.min(axis=0) >= lo - 1e-6) and np.all(v.max(axis=0) <= hi + 1e-6), (task, name)
+            assert np.allclose(v.max(axis=0) - v.min(axis=0), box["bbox_size_m"], atol=0.002), (task, name)
+
+
 def test_a_bridge_without_object_boxes_refuses_it_as_a_bad_request():
     # What an edge meets at an older bridge: an unknown command is a bad request.
     sim = RobotSim(BridgeConfig("r_old"))

@@ -89,6 +89,7 @@ fn object(rng: &mut ChaCha8Rng, name: &str, mesh: Option<&ObjectMesh>) -> Object
         bbox_size_m,
         object_from_bbox: random_pose(rng, 0.02),
         mesh: mesh.map(ObjectMesh::content_hash),
+        perceived_symmetry: None,
     }
 }
 
@@ -219,6 +220,7 @@ pub fn generate(seed: u64, index: u64) -> SyntheticSkill {
         program_error: None,
         open_width_m: None,
         symmetries: Default::default(),
+        mating_turns: Default::default(),
         gathered: Vec::new(),
     };
     SyntheticSkill {

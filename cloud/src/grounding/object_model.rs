@@ -2,17 +2,10 @@
 //! primitives in the object frame) as a triangle mesh and a surface sample with normals.
 
 use fmimic_shared::geometry::{GeometryError, PointCloud, TriangleMesh};
+use fmimic_shared::model::model_symmetry::model_samples;
 use nalgebra::{Isometry3, Point3, Vector3};
-use rand::SeedableRng;
-use rand_chacha::ChaCha8Rng;
 
 use crate::ingest::{ObjectDescription, PieceShape};
-
-/// Model points are sampled at about this spacing (metres) …
-const SAMPLE_SPACING_M: f64 = 0.002;
-/// … within these counts.
-const MIN_SAMPLES: usize = 800;
-const MAX_SAMPLES: usize = 12_000;
 
 /// An object's shape in its own frame.
 #[derive(Debug, Clone)]
@@ -104,7 +97,7 @@ fn piece_mesh(shape: &PieceShape) -> TriangleMesh {
 
 impl ObjectModel {
     /// The model of an object: its colliding pieces (all pieces if none collides), sampled with
-    /// a fixed seed so the same description always gives the same model.
+    /// a fixed seed so the same description always gives the same model (`model_samples`).
     pub fn from_description(object: &ObjectDescription) -> Result<Self, GeometryError> {
         let colliding: Vec<_> = object.pieces.iter().filter(|p| p.collides).collect();
         let pieces = if colliding.is_empty() {
@@ -117,12 +110,8 @@ impl ObjectModel {
             .map(|p| piece_mesh(&p.shape).transformed(&p.object_from_piece))
             .collect();
         let mesh = TriangleMesh::merged(&parts);
-        mesh.check()?;
-        let area = mesh.area();
-        let count = ((area / (SAMPLE_SPACING_M * SAMPLE_SPACING_M)) as usize)
-            .clamp(MIN_SAMPLES, MAX_SAMPLES);
-        let mut rng = ChaCha8Rng::seed_from_u64(0x0b1ec7);
-        let points_in_object = mesh.sample_surface(count, &mut rng)?;
+        // Sampled as the edge samples a model it perceives (`model_samples`).
+        let points_in_object = model_samples(&mesh)?;
         let (lo, hi) = points_in_object.bounds().ok_or(GeometryError::EmptyInput {
             what: "object model",
         })?;

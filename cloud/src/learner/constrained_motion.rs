@@ -198,6 +198,7 @@ mod tests {
             bbox_size_m: [0.1, 0.1, 0.05],
             object_from_bbox: Isometry3::identity(),
             mesh: None,
+            perceived_symmetry: None,
         };
         let grasp = Isometry3::translation(0.05, 0.0, 0.09)
             * UnitQuaternion::from_euler_angles(std::f64::consts::PI, 0.0, 0.0);

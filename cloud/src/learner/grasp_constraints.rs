@@ -198,6 +198,7 @@ mod tests {
             bbox_size_m: [0.06, 0.06, 0.09],
             object_from_bbox: Isometry3::translation(0.0, 0.0, 0.045),
             mesh: None,
+            perceived_symmetry: None,
         }
     }
 

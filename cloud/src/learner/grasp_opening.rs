@@ -38,8 +38,14 @@ fn part_indices(ys: &[f64]) -> Option<(usize, usize)> {
 pub(super) fn part_spanning_centre(ys: &mut [f64], solid_m: f64) -> Option<(f64, f64)> {
     ys.sort_by(f64::total_cmp);
     let (mut lo, mut hi) = part_indices(ys)?;
-    let below = ys.iter().rposition(|&y| y <= 0.0).filter(|&i| ys[i] >= -solid_m);
-    let above = ys.iter().position(|&y| y >= 0.0).filter(|&i| ys[i] <= solid_m);
+    let below = ys
+        .iter()
+        .rposition(|&y| y <= 0.0)
+        .filter(|&i| ys[i] >= -solid_m);
+    let above = ys
+        .iter()
+        .position(|&y| y >= 0.0)
+        .filter(|&i| ys[i] <= solid_m);
     if let (Some(b), Some(a)) = (below, above) {
         lo = lo.min(b);
         hi = hi.max(a);

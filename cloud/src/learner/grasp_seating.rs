@@ -23,9 +23,7 @@ use nalgebra::{Isometry3, Point3, Translation3};
 
 use super::grasp_opening::{PART_GAP_M, SIDE_CLEARANCE_M, part_spanning_centre};
 use super::keypoint_waypoint_extraction::GraspInteraction;
-use super::object_properties::{
-    FINGER_DEPTH_M, FINGER_LENGTH_M, FINGER_THICKNESS_M, FINGER_TIP_M,
-};
+use super::object_properties::{FINGER_DEPTH_M, FINGER_LENGTH_M, FINGER_THICKNESS_M, FINGER_TIP_M};
 
 /// How far short of a wider part the fingertips stop (m).
 pub const TIP_CLEARANCE_M: f64 = 0.002;
@@ -88,7 +86,9 @@ pub fn seat_grasp(points_in_object: &[Point3<f64>], object_from_gripper: &Isomet
     let reach = lo.abs().max(hi.abs()) + SIDE_CLEARANCE_M + FINGER_THICKNESS_M;
     let wider = slab
         .iter()
-        .filter(|p| p.z > BAND_M && p.y.abs() <= reach && (p.y < lo - WIDER_M || p.y > hi + WIDER_M))
+        .filter(|p| {
+            p.z > BAND_M && p.y.abs() <= reach && (p.y < lo - WIDER_M || p.y > hi + WIDER_M)
+        })
         .map(|p| p.z)
         .fold(f64::INFINITY, f64::min);
     let needed = FINGER_TIP_M + TIP_CLEARANCE_M - wider;
@@ -102,7 +102,7 @@ pub fn seat_grasp(points_in_object: &[Point3<f64>], object_from_gripper: &Isomet
         .iter()
         .filter(|p| {
             let z = p.z + back_off_m;
-            z <= FINGER_TIP_M && z >= FINGER_TIP_M - FINGER_LENGTH_M
+            (FINGER_TIP_M - FINGER_LENGTH_M..=FINGER_TIP_M).contains(&z)
         })
         .map(|p| p.y)
         .collect();
@@ -119,14 +119,18 @@ pub fn seat_grasp(points_in_object: &[Point3<f64>], object_from_gripper: &Isomet
 
 /// `grasp` seated on the object with surface samples `points_in_object`: its frame, its
 /// approach (each pose offset alike, so it still ends at the identity) and the hand's offset.
-pub fn seated(grasp: GraspInteraction, points_in_object: &[Point3<f64>]) -> (GraspInteraction, Seat) {
+pub fn seated(
+    grasp: GraspInteraction,
+    points_in_object: &[Point3<f64>],
+) -> (GraspInteraction, Seat) {
     let seat = seat_grasp(points_in_object, &grasp.object_from_gripper);
     let o = seat.gripper_from_seated;
     let approach = grasp
         .approach
         .into_iter()
         .map(|mut w| {
-            w.master_keypoint_from_slave_keypoint = o.inverse() * w.master_keypoint_from_slave_keypoint * o;
+            w.master_keypoint_from_slave_keypoint =
+                o.inverse() * w.master_keypoint_from_slave_keypoint * o;
             w
         })
         .collect();
@@ -156,7 +160,8 @@ mod tests {
                     if i != 0 && i != nx && j != 0 && j != ny && k != 0 && k != nz {
                         continue;
                     }
-                    let f = |c: f64, h: f64, t: usize, n: usize| c - h + 2.0 * h * t as f64 / n as f64;
+                    let f =
+                        |c: f64, h: f64, t: usize, n: usize| c - h + 2.0 * h * t as f64 / n as f64;
                     out.push(Point3::new(
                         f(centre[0], half[0], i, nx),
                         f(centre[1], half[1], j, ny),

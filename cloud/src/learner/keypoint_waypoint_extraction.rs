@@ -106,7 +106,7 @@ impl SegmentView<'_> {
             })
     }
 
-    fn pose(&self, name: &str, frame: u32) -> Result<&TimedPose, LearnError> {
+    pub fn pose(&self, name: &str, frame: u32) -> Result<&TimedPose, LearnError> {
         let track = self.track(name)?;
         track
             .at(frame)

@@ -34,7 +34,9 @@ use super::object_symmetry::{
     common_symmetry, model_flip, model_symmetry, model_yaw_copies, model_yaw_copy,
 };
 use super::reach::{ReachParams, with_reach_segment};
-use super::symmetric_turn::{align_copies, align_to_first, lone_half_turn, turns_about_z};
+use super::symmetric_turn::{
+    align_copies, align_to_first, lone_half_turn, mating_turn, turns_about_z,
+};
 use crate::grounding::ObjectModel;
 use crate::reasoner::offline::{mentions, release_gap_frames};
 
@@ -404,6 +406,7 @@ fn learn_prepared(
                             grasp_opening_m(&m.points_in_object.points, &g.object_from_gripper)
                         }),
                     symmetries: symmetries_of(&[&segment.master]),
+                    mating_turns: BTreeMap::new(),
                     gathered: vec![],
                 };
                 skills.push(LearnedSkill {
@@ -532,6 +535,39 @@ fn learn_prepared(
                             &copies(&segment.master),
                             &copies(&segment.slave),
                         );
+                        // Of the equal frames of a slave, then a master, with a finite symmetry
+                        // about z, the one nearest the other's at the end of the first demo's
+                        // motion (`symmetric_turn::mating_turn`), from its last waypoint:
+                        // master_from_slave = ℱ_m · χ · ℱ_s⁻¹.
+                        let (slave_turn, master_turn) = match interactions
+                            .first()
+                            .and_then(|i| Some((i, i.waypoints.last()?)))
+                        {
+                            Some((i, last)) => {
+                                let master_from_slave = (i.master_keypoint
+                                    * last.master_keypoint_from_slave_keypoint
+                                    * i.slave_keypoint.inverse())
+                                .rotation;
+                                let slave_turn = symmetric
+                                    .get(&segment.slave)
+                                    .and_then(|sym| mating_turn(sym, &master_from_slave));
+                                let master_from_slave =
+                                    slave_turn.map_or(master_from_slave, |t| master_from_slave * t);
+                                let master_turn = symmetric
+                                    .get(&segment.master)
+                                    .and_then(|sym| mating_turn(sym, &master_from_slave.inverse()));
+                                (slave_turn, master_turn)
+                            }
+                            None => (None, None),
+                        };
+                        let mating_turns: BTreeMap<String, [f64; 4]> =
+                            [(&segment.master, master_turn), (&segment.slave, slave_turn)]
+                                .into_iter()
+                                .filter_map(|(name, turn)| {
+                                    let c = turn?.quaternion().coords;
+                                    Some((name.clone(), [c.x, c.y, c.z, c.w]))
+                                })
+                                .collect();
                         let mut demos_m = Vec::new();
                         for ((d, _), interaction) in views.iter().zip(interactions) {
                             demos_m.push(ManipulationDemo {
@@ -548,7 +584,7 @@ fn learn_prepared(
                             .collect();
                         gathered.sort();
                         gathered.dedup();
-                        manipulation_skill(
+                        let mut skill = manipulation_skill(
                             id(&segment.text, k),
                             &segment.text,
                             &task_text,
@@ -560,7 +596,9 @@ fn learn_prepared(
                             meshes,
                             symmetries_of(&[&segment.master, &segment.slave]),
                             gathered,
-                        )
+                        )?;
+                        skill.content.mating_turns = mating_turns;
+                        Ok(skill)
                     };
                 let skill = learn_from(&views)?;
                 let skill = if skill.content.program.is_none() && occurrences.len() > 1 {
@@ -571,6 +609,22 @@ fn learn_prepared(
                     skill
                 };
                 skills.push(skill);
+            }
+        }
+    }
+    // An object's mating turn holds for every skill of the task that has it symmetric: their
+    // keypoint frames are all in the frame the demo's grasp took it in (a held object's track
+    // is the hand's, `held_object`), and the executor meets the object in one frame.
+    let mating: BTreeMap<String, [f64; 4]> = skills
+        .iter()
+        .flat_map(|s| s.content.mating_turns.iter())
+        .rev()
+        .map(|(name, turn)| (name.clone(), *turn))
+        .collect();
+    for s in &mut skills {
+        for (name, turn) in &mating {
+            if s.content.symmetries.contains_key(name) {
+                s.content.mating_turns.entry(name.clone()).or_insert(*turn);
             }
         }
     }
@@ -672,6 +726,7 @@ fn manipulation_skill(
         program_error: learned.program_error,
         open_width_m: None,
         symmetries,
+        mating_turns: BTreeMap::new(),
         gathered,
     };
     Ok(LearnedSkill {

@@ -470,6 +470,7 @@ mod tests {
             bbox_size_m: [0.1, 0.1, 0.05],
             object_from_bbox: Isometry3::identity(),
             mesh: None,
+            perceived_symmetry: None,
         }
     }
 

@@ -58,6 +58,7 @@ pub fn properties(model: &ObjectModel) -> (ObjectProperties, ObjectMesh) {
             (lo.z + hi.z) / 2.0,
         ),
         mesh: Some(mesh.content_hash()),
+        perceived_symmetry: None,
     };
     (properties, mesh)
 }
@@ -70,5 +71,6 @@ pub fn gripper_properties(name: &str) -> ObjectProperties {
         bbox_size_m: GRIPPER_BBOX_M,
         object_from_bbox: Isometry3::identity(),
         mesh: None,
+        perceived_symmetry: None,
     }
 }

@@ -12,207 +12,23 @@
 
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 
-use fmimic_shared::geometry::{KdTree3, PointCloud};
+use fmimic_shared::geometry::PointCloud;
+use fmimic_shared::model::model_symmetry::turn_keeps_model;
 use fmimic_shared::model::{GroundedDemo, Symmetry, canonical_pose};
+pub use fmimic_shared::model::{common_symmetry, model_symmetry};
 
 /// A half-turn that moves a model's samples at most this far from the model (the
 /// `SYMMETRY_QUANTILE` of the distances) gives a fit a tracker cannot tell apart (m).
 const FLIP_AMBIGUITY_M: f64 = 0.01;
-/// Test rotations (rad): none a multiple of 90° (a cube is no cylinder) nor of 60°.
-const TEST_ANGLES_RAD: [f64; 3] = [0.35, 0.87, 1.92];
-/// A rotated model must lie this close to the model (the `SYMMETRY_QUANTILE` of its samples'
-/// distances), beyond twice the sampling's own nearest-neighbour spacing (m).
-const SYMMETRY_TOLERANCE_M: f64 = 0.0005;
-const SYMMETRY_QUANTILE: f64 = 0.95;
-/// With surface normals, a rotated model must lie within this fraction of its radius of the
-/// model's surface, and at least within `SURFACE_TOLERANCE_MIN_M`.
-const SURFACE_TOLERANCE_FRACTION: f64 = 0.025;
-const SURFACE_TOLERANCE_MIN_M: f64 = 0.001;
-
-/// The surface a rotated model is compared with: its samples (in a k-d tree) and, when the
-/// model has them, their outward normals.
-struct Surface<'a> {
-    tree: KdTree3,
-    points: &'a [Point3<f64>],
-    normals: Option<&'a [Vector3<f64>]>,
-}
-
-impl Surface<'_> {
-    /// The distance of `q` from the surface: to the tangent plane of the nearest sample, capped
-    /// by the distance to that sample (as ADD-S does), so the spacing of the samples does not
-    /// count; without normals, the distance to the nearest sample.
-    fn distance_sq(&self, q: &Point3<f64>) -> f64 {
-        let nn = self.tree.nearest(q);
-        match (self.normals, self.points.get(nn.index)) {
-            (Some(normals), Some(p)) => {
-                let plane = normals[nn.index].dot(&(q - p));
-                (plane * plane).min(nn.distance_sq)
-            }
-            _ => nn.distance_sq,
-        }
-    }
-}
-
-/// Whether `points` turned by `rotation` about `centre` lie on the model: the
-/// `SYMMETRY_QUANTILE` of their distances to the model's surface is within `bound`. A part
-/// that does not map onto the model (a drawer's handle) shows in the high quantiles though the
-/// bulk of the model maps onto itself. The test stops as soon as more than the quantile's share
-/// of points is farther than `bound` (most turns of an asymmetric model fail within a few
-/// dozen points), which decides exactly as sorting all distances would.
-fn maps_onto_model(
-    surface: &Surface<'_>,
-    points: &[Point3<f64>],
-    centre: &Point3<f64>,
-    rotation: &UnitQuaternion<f64>,
-    bound: f64,
-) -> bool {
-    if points.is_empty() {
-        return false;
-    }
-    let about = Translation3::from(centre.coords)
-        * Isometry3::from_parts(Translation3::identity(), *rotation)
-        * Translation3::from(-centre.coords);
-    // The quantile is the sorted distance at index k = ⌊(n − 1)·q⌋: it is within `bound` iff at
-    // most n − 1 − k distances exceed it.
-    let n = points.len();
-    let k = ((n - 1) as f64 * SYMMETRY_QUANTILE) as usize;
-    let allowed_far = n - 1 - k;
-    let bound_sq = bound * bound;
-    let mut far = 0;
-    for p in points {
-        if surface.distance_sq(&(about * p)) > bound_sq {
-            far += 1;
-            if far > allowed_far {
-                return false;
-            }
-        }
-    }
-    true
-}
-
-fn quantile(d: &mut [f64]) -> f64 {
-    if d.is_empty() {
-        return f64::INFINITY;
-    }
-    d.sort_by(f64::total_cmp);
-    d[((d.len() - 1) as f64 * SYMMETRY_QUANTILE) as usize]
-}
-
-/// The rotational symmetry of a model's surface samples about the object's origin (its z axis
-/// for [`Symmetry::AboutZ`]) — the point `canonical_pose` keeps.
-pub fn model_symmetry(model: &PointCloud) -> Option<Symmetry> {
-    let points = &model.points;
-    let normals = model.normals.as_deref().filter(|n| n.len() == points.len());
-    let surface = Surface {
-        tree: KdTree3::new(points).ok()?,
-        points,
-        normals,
-    };
-    let centre = Point3::origin();
-    // Point distances: beyond twice the sampling's own spacing (the same quantile of the
-    // distance to the nearest other point).
-    let spacing_bound = || {
-        let mut own: Vec<f64> = points
-            .iter()
-            .map(|p| {
-                surface
-                    .tree
-                    .knn(p, 2)
-                    .get(1)
-                    .map_or(0.0, |n| n.distance_sq.sqrt())
-            })
-            .collect();
-        2.0 * quantile(&mut own) + SYMMETRY_TOLERANCE_M
-    };
-    let spacing_bound = normals.is_none().then(spacing_bound);
-    // Surface distances: `max(1 mm, 2.5 %)` of the largest distance of a sample from the
-    // rotation's axis, as the tracker's symmetry test (`grounding::object_symmetry`) takes it:
-    // loose enough for the sim's 16-sided prisms that stand in for cylinders, tight enough for
-    // a hexagonal peg (its faces up to 2 mm off the turned corners at a 16 mm radius).
-    let bound = |rotation: &UnitQuaternion<f64>| match (spacing_bound, rotation.axis()) {
-        (Some(b), _) => b,
-        (None, Some(axis)) => {
-            let radius = points
-                .iter()
-                .map(|p| (p.coords - axis.into_inner() * axis.dot(&p.coords)).norm())
-                .fold(0.0, f64::max);
-            (SURFACE_TOLERANCE_FRACTION * radius).max(SURFACE_TOLERANCE_MIN_M)
-        }
-        (None, None) => SURFACE_TOLERANCE_MIN_M,
-    };
-    let symmetric_about = |axis: Vector3<f64>| {
-        TEST_ANGLES_RAD.iter().all(|a| {
-            let r = UnitQuaternion::from_scaled_axis(axis * *a);
-            maps_onto_model(&surface, points, &centre, &r, bound(&r))
-        })
-    };
-    if !symmetric_about(Vector3::z()) {
-        // A finite symmetry: which of the 23 turns mapping the axes onto the axes keep the model.
-        let rotations_xyzw: Vec<[f64; 4]> = axis_turns()
-            .filter(|r| maps_onto_model(&surface, points, &centre, r, bound(r)))
-            .map(|r| {
-                let c = r.quaternion().coords;
-                [c.x, c.y, c.z, c.w]
-            })
-            .collect();
-        return (!rotations_xyzw.is_empty()).then_some(Symmetry::Finite { rotations_xyzw });
-    }
-    if symmetric_about(Vector3::x()) && symmetric_about(Vector3::y()) {
-        Some(Symmetry::Spherical)
-    } else {
-        Some(Symmetry::AboutZ)
-    }
-}
-
-/// The symmetry two models of one object share: the turns both keep. A skill learned from
-/// demos with differently shaped objects of one name (the peg task's pegs) may only take an
-/// object's pose modulo the turns every demo's model keeps: a hexagonal peg's half turn is no
-/// symmetry of an arch, and taking it as one puts the arch into its hole turned half.
-pub fn common_symmetry(a: &Symmetry, b: &Symmetry) -> Option<Symmetry> {
-    let quaternion = |q: &[f64; 4]| {
-        UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(q[3], q[0], q[1], q[2]))
-    };
-    let about_z = |q: &[f64; 4]| {
-        let r = quaternion(q);
-        (r * Vector3::z() - Vector3::z()).norm() < 1e-6
-    };
-    let finite = |rotations_xyzw: Vec<[f64; 4]>| {
-        (!rotations_xyzw.is_empty()).then_some(Symmetry::Finite { rotations_xyzw })
-    };
-    match (a, b) {
-        (Symmetry::Spherical, other) | (other, Symmetry::Spherical) => Some(other.clone()),
-        (Symmetry::AboutZ, Symmetry::AboutZ) => Some(Symmetry::AboutZ),
-        (Symmetry::AboutZ, Symmetry::Finite { rotations_xyzw })
-        | (Symmetry::Finite { rotations_xyzw }, Symmetry::AboutZ) => {
-            finite(rotations_xyzw.iter().copied().filter(about_z).collect())
-        }
-        (Symmetry::Finite { rotations_xyzw: ra }, Symmetry::Finite { rotations_xyzw: rb }) => {
-            finite(
-                ra.iter()
-                    .copied()
-                    .filter(|q| {
-                        rb.iter()
-                            .any(|p| quaternion(q).angle_to(&quaternion(p)) < 1e-6)
-                    })
-                    .collect(),
-            )
-        }
-    }
-}
 
 /// The half-turn about the x axis through the centre of the model's bounding box,
 /// `object_from_flipped`, when it nearly keeps the model (within `FLIP_AMBIGUITY_M`).
 pub fn model_flip(model: &PointCloud) -> Option<Isometry3<f64>> {
     let points = &model.points;
-    let surface = Surface {
-        tree: KdTree3::new(points).ok()?,
-        points,
-        normals: None,
-    };
     let (lo, hi) = model.bounds()?;
     let centre = Point3::from((lo.coords + hi.coords) / 2.0);
     let half_turn = UnitQuaternion::from_scaled_axis(Vector3::x() * std::f64::consts::PI);
-    maps_onto_model(&surface, points, &centre, &half_turn, FLIP_AMBIGUITY_M).then(|| {
+    turn_keeps_model(points, &centre, &half_turn, FLIP_AMBIGUITY_M).then(|| {
         Translation3::from(centre.coords)
             * Isometry3::from_parts(Translation3::identity(), half_turn)
             * Translation3::from(-centre.coords)
@@ -231,13 +47,8 @@ pub fn model_yaw_copy(model: &PointCloud) -> Option<Isometry3<f64>> {
     if centre.coords.norm() < FLIP_AMBIGUITY_M / 2.0 {
         return None;
     }
-    let surface = Surface {
-        tree: KdTree3::new(points).ok()?,
-        points,
-        normals: None,
-    };
     let half_turn = UnitQuaternion::from_scaled_axis(Vector3::z() * std::f64::consts::PI);
-    maps_onto_model(&surface, points, &centre, &half_turn, FLIP_AMBIGUITY_M).then(|| {
+    turn_keeps_model(points, &centre, &half_turn, FLIP_AMBIGUITY_M).then(|| {
         Translation3::from(centre.coords)
             * Isometry3::from_parts(Translation3::identity(), half_turn)
             * Translation3::from(-centre.coords)
@@ -254,14 +65,6 @@ pub fn model_yaw_copies(model: &PointCloud) -> Vec<Isometry3<f64>> {
     let Some((lo, hi)) = model.bounds() else {
         return Vec::new();
     };
-    let Ok(tree) = KdTree3::new(points) else {
-        return Vec::new();
-    };
-    let surface = Surface {
-        tree,
-        points,
-        normals: None,
-    };
     let centre = Point3::new((lo.x + hi.x) / 2.0, (lo.y + hi.y) / 2.0, 0.0);
     let square = ((hi.x - lo.x) - (hi.y - lo.y)).abs() <= FLIP_AMBIGUITY_M / 2.0;
     let quarter = std::f64::consts::FRAC_PI_2;
@@ -270,7 +73,7 @@ pub fn model_yaw_copies(model: &PointCloud) -> Vec<Isometry3<f64>> {
         .filter(|k| square || *k == 2.0)
         .filter_map(|k| {
             let turn = UnitQuaternion::from_scaled_axis(Vector3::z() * (k * quarter));
-            maps_onto_model(&surface, points, &centre, &turn, FLIP_AMBIGUITY_M).then(|| {
+            turn_keeps_model(points, &centre, &turn, FLIP_AMBIGUITY_M).then(|| {
                 Translation3::from(centre.coords)
                     * Isometry3::from_parts(Translation3::identity(), turn)
                     * Translation3::from(-centre.coords)
@@ -282,34 +85,6 @@ pub fn model_yaw_copies(model: &PointCloud) -> Vec<Isometry3<f64>> {
 /// Whether the object's z axis points away from `up` (both in the world frame).
 pub fn upside_down(world_from_object: &Isometry3<f64>, up: &Vector3<f64>) -> bool {
     (world_from_object.rotation * Vector3::z()).dot(up) < 0.0
-}
-
-/// The 23 rotations other than the identity that map the coordinate axes onto themselves.
-fn axis_turns() -> impl Iterator<Item = UnitQuaternion<f64>> {
-    let axes: [Vector3<f64>; 6] = [
-        Vector3::x(),
-        Vector3::y(),
-        Vector3::z(),
-        -Vector3::x(),
-        -Vector3::y(),
-        -Vector3::z(),
-    ];
-    let mut out = Vec::new();
-    for x in axes {
-        for y in axes {
-            if x.dot(&y).abs() > 0.5 {
-                continue;
-            }
-            let m = nalgebra::Matrix3::from_columns(&[x, y, x.cross(&y)]);
-            let r = UnitQuaternion::from_rotation_matrix(
-                &nalgebra::Rotation3::from_matrix_unchecked(m),
-            );
-            if r.angle() > 1e-3 {
-                out.push(r);
-            }
-        }
-    }
-    out.into_iter()
 }
 
 /// `demo` with the tracked poses of the `symmetric` objects replaced by their canonical frames

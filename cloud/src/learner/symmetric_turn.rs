@@ -46,6 +46,25 @@ pub fn turns_about_z(symmetry: &Symmetry) -> bool {
     }
 }
 
+/// Of the frames a master with a finite symmetry about z alone keeps (its turns `S`, and the
+/// identity), the one nearest its slave's at the end of the first demo's motion, given
+/// `slave_from_master` then: `S` when it is not the identity. Mating parts share their frame
+/// convention (a peg's model and its hole's), so this is the frame a master of another shape
+/// on a scene, whose perceived model keeps no such turn (`applicable_symmetry`), is met in: the
+/// hexagonal demo peg's half turn would put an arch peg into its hole turned half.
+pub fn mating_turn(
+    symmetry: &Symmetry,
+    slave_from_master: &UnitQuaternion<f64>,
+) -> Option<UnitQuaternion<f64>> {
+    let turns = fmimic_shared::model::z_turns(symmetry)?;
+    let off = |s: &UnitQuaternion<f64>| (slave_from_master * s).angle();
+    turns
+        .into_iter()
+        .map(|a| UnitQuaternion::from_axis_angle(&Vector3::z_axis(), a))
+        .filter(|s| off(s) + 1e-9 < off(&UnitQuaternion::identity()))
+        .min_by(|a, b| off(a).total_cmp(&off(b)))
+}
+
 /// The half turn about z, when it is the whole of `symmetry` (a brush with its post in the
 /// middle of its head, a rectangular tray): such an object is no round one, a person holds it
 /// one way or the other, so its ℱ is put on the one copy or the other ([`align_copies`]), not
@@ -338,6 +357,21 @@ mod tests {
         assert!((copy * Point3::new(1.0, 0.0, 0.0) - Point3::new(-1.0, 0.0, 0.0)).norm() < 1e-12);
         assert!(lone_half_turn(&quarter).is_none());
         assert!(lone_half_turn(&Symmetry::AboutZ).is_none());
+    }
+
+    #[test]
+    fn a_half_turned_peg_is_met_in_the_frame_nearest_its_hole() {
+        let half = Symmetry::Finite {
+            rotations_xyzw: vec![[0.0, 0.0, 1.0, 0.0]],
+        };
+        // Held turned 170° from the board's frame: the half turn brings it to 10° off.
+        let turned = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 170f64.to_radians());
+        let s = mating_turn(&half, &turned).unwrap();
+        assert!(((turned * s).angle() - 10f64.to_radians()).abs() < 1e-9);
+        // Already 20° off: no turn; no finite symmetry about z: none either.
+        let near = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 20f64.to_radians());
+        assert!(mating_turn(&half, &near).is_none());
+        assert!(mating_turn(&Symmetry::AboutZ, &turned).is_none());
     }
 
     #[test]

@@ -300,6 +300,7 @@ mod tests {
             bbox_size_m: size,
             object_from_bbox: Isometry3::identity(),
             mesh: None,
+            perceived_symmetry: None,
         }
     }
 

@@ -10,5 +10,6 @@ mod open_loop_plan;
 
 pub use error::AdaptError;
 pub use open_loop_plan::{
-    AdaptParams, OpenLoopPlan, RobotStep, SceneObject, plan_open_loop, skill_trajectory,
+    AdaptParams, OpenLoopPlan, RobotStep, SceneObject, plan_open_loop, scene_symmetry,
+    skill_trajectory,
 };

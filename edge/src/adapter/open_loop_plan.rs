@@ -17,6 +17,7 @@ use std::collections::BTreeMap;
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
 
+use fmimic_shared::model::model_symmetry::applicable_symmetry;
 use fmimic_shared::model::{
     ObjectProperties, Phase, SkillContent, Symmetry, Waypoint, canonical_pose, pose, z_turns,
 };
@@ -120,7 +121,18 @@ fn find(
 ) -> Result<SceneObject, AdaptError> {
     let o = find_raw(scene, skill_id, name)?;
     let mut o = o.clone();
-    if let Some(symmetry) = skill.symmetries.get(name) {
+    let symmetry = scene_symmetry(skill, &o);
+    if symmetry.is_none()
+        && let Some([x, y, z, w]) = skill.mating_turns.get(name)
+    {
+        // A symmetry of the demos' models that the perceived model keeps none of: the object
+        // is met in the frame its partner's matches, `mating_turns` (an arch peg where the
+        // demo's was hexagonal), `F = P · S⁻¹`.
+        let turn = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(*w, *x, *y, *z));
+        o.world_from_object *= turn.inverse();
+    }
+    if let Some(symmetry) = symmetry {
+        let symmetry = &symmetry;
         o.world_from_object = canonical_pose(&o.world_from_object, symmetry);
         // Every turn about the axis for a continuous symmetry; one of its turns for a finite
         // one about z alone (a cup of wall panels).
@@ -133,6 +145,18 @@ fn find(
         }
     }
     Ok(o)
+}
+
+/// The symmetry `skill` may take the scene object `o`'s pose modulo: the skill's own (its
+/// demos' models'), narrowed to the turns the model the robot perceives `o` with keeps, when it
+/// perceives one (`applicable_symmetry`).
+pub fn scene_symmetry(skill: &SkillContent, o: &SceneObject) -> Option<Symmetry> {
+    let learned = skill.symmetries.get(&o.name)?;
+    let perceived = o
+        .properties
+        .as_ref()
+        .and_then(|p| p.perceived_symmetry.as_ref());
+    applicable_symmetry(learned, perceived)
 }
 
 fn find_raw<'a>(

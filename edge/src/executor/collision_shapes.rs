@@ -232,6 +232,7 @@ mod tests {
                 bbox_size_m: [0.9, 1.2, 0.04],
                 object_from_bbox: Isometry3::translation(0.0, 0.0, -0.02),
                 mesh: None,
+                perceived_symmetry: None,
             }),
             symmetry_turn_rad: 0.0,
         };

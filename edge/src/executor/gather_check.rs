@@ -137,6 +137,7 @@ mod tests {
             bbox_size_m: [0.08, 0.16, 0.001],
             object_from_bbox: Isometry3::translation(0.07, 0.0, 0.0005),
             mesh: None,
+            perceived_symmetry: None,
         }
     }
 
@@ -256,6 +257,7 @@ mod tests {
             bbox_size_m: [0.07, 0.024, 0.09],
             object_from_bbox: Isometry3::translation(0.0, 0.0, 0.045),
             mesh: None,
+            perceived_symmetry: None,
         };
         let y = Vector3::y();
         let w = half_width_across(&brush, &Isometry3::identity(), &y);

@@ -138,6 +138,7 @@ pub(crate) mod tests {
             bbox_size_m: size,
             object_from_bbox: Isometry3::translation(0.0, 0.0, size[2] / 2.0),
             mesh: None,
+            perceived_symmetry: None,
         }
     }
 
@@ -168,6 +169,7 @@ pub(crate) mod tests {
             program_error: None,
             open_width_m: None,
             symmetries: Default::default(),
+            mating_turns: Default::default(),
             gathered: Vec::new(),
         }
     }

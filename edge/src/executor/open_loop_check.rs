@@ -94,7 +94,7 @@ pub fn checked_open_loop_plan(
             .iter()
             .flat_map(|(_, s)| [&s.master.name, &s.slave.name])
             .collect();
-        let symmetric = symmetric_about_axis(objects, skills.iter().map(|(_, s)| s));
+        let symmetric = symmetric_about_axis(objects, skills.iter().map(|(_, s)| s), &scene);
         let variants = symmetry_turn_variants(
             &scene,
             &symmetric,
@@ -306,6 +306,7 @@ mod tests {
                 rotation_bounds_rad: [[0.0; 2]; 3],
             }],
             symmetries: BTreeMap::from([("lid".to_owned(), Symmetry::AboutZ)]),
+            mating_turns: BTreeMap::new(),
             ..skill([[0.0; 2]; 3])
         };
         // χ in the grasp frame (its z points down): up 10 cm, across, down to 3 cm up.
@@ -428,6 +429,53 @@ mod tests {
             checked.plan,
             plan_open_loop(&skills, &turned, &params.adapt).unwrap()
         );
+    }
+
+    #[test]
+    fn a_symmetry_the_perceived_model_does_not_keep_is_not_taken_and_the_mating_turn_is() {
+        // The skills' lid keeps a half turn about z (a hexagonal peg's grip block, say); the lid
+        // on the scene stands turned 150°, so its canonical frame is at −30°.
+        let half = Symmetry::Finite {
+            rotations_xyzw: vec![[0.0, 0.0, 1.0, 0.0]],
+        };
+        let params = OpenLoopCheckParams::default();
+        let yaw = 150f64.to_radians();
+        let carried_towards = |perceived: Option<Symmetry>, mating: bool| {
+            let skills: Vec<(String, SkillContent)> = lid_skills()
+                .into_iter()
+                .map(|(id, mut s)| {
+                    s.symmetries = BTreeMap::from([("lid".to_owned(), half.clone())]);
+                    if mating {
+                        s.mating_turns = BTreeMap::from([("lid".to_owned(), [0.0, 0.0, 1.0, 0.0])]);
+                    }
+                    (id, s)
+                })
+                .collect();
+            let mut lid = props("lid", [0.18, 0.18, 0.036]);
+            lid.perceived_symmetry = perceived;
+            let scene = vec![SceneObject {
+                name: "lid".into(),
+                world_from_object: Isometry3::from_parts(
+                    Translation3::identity(),
+                    UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw),
+                ),
+                properties: Some(lid),
+                symmetry_turn_rad: 0.0,
+            }];
+            let checked = checked_open_loop_plan(&skills, &scene, &params).unwrap();
+            let at = lid_box_at_release(&checked.plan).translation.vector;
+            at.y.atan2(at.x).to_degrees()
+        };
+        let none = Symmetry::Finite {
+            rotations_xyzw: vec![],
+        };
+        // Nothing perceived of the model, or a model that keeps the half turn: canonical.
+        assert!((carried_towards(None, false) + 30.0).abs() < 0.5);
+        assert!((carried_towards(Some(Symmetry::AboutZ), false) + 30.0).abs() < 0.5);
+        // A model that keeps no turn: the lid's own frame …
+        assert!((carried_towards(Some(none.clone()), false) - 150.0).abs() < 0.5);
+        // … or, with a mating turn, that frame turned back by it.
+        assert!((carried_towards(Some(none), true) + 30.0).abs() < 0.5);
     }
 
     #[test]

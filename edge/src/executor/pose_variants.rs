@@ -20,7 +20,7 @@ use nalgebra::{Isometry3, UnitQuaternion, Vector3};
 
 use fmimic_shared::model::{ObjectProperties, SkillContent, Symmetry, z_turns};
 
-use crate::adapter::SceneObject;
+use crate::adapter::{SceneObject, scene_symmetry};
 use crate::robot::Observation;
 
 /// object_from_variant for each half-turn about the bounding box's x, y and z axes through its
@@ -108,20 +108,23 @@ pub fn symmetry_turn_variants(
 /// Of `objects`, those one of `skills` found rotationally symmetric about their z axis or about
 /// every axis (`None`: every turn about the axis), or under a finite set of turns about z alone
 /// (those turns, radians in (0, 2π)): the objects whose turns about the axis are variants
-/// (`symmetry_turn_variants`).
+/// (`symmetry_turn_variants`). A symmetry counts as far as the model the robot perceives the
+/// object with on `scene` keeps it too (`adapter::scene_symmetry`).
 pub fn symmetric_about_axis<'o, 's>(
     objects: impl IntoIterator<Item = &'o String>,
     skills: impl IntoIterator<Item = &'s SkillContent> + Clone,
+    scene: &[SceneObject],
 ) -> Vec<(String, Option<Vec<f64>>)> {
     objects
         .into_iter()
         .filter_map(|o| {
+            let object = scene.iter().find(|s| &s.name == o)?;
             skills
                 .clone()
                 .into_iter()
-                .find_map(|s| match s.symmetries.get(o)? {
+                .find_map(|s| match scene_symmetry(s, object)? {
                     Symmetry::AboutZ | Symmetry::Spherical => Some(None),
-                    finite => z_turns(finite).map(Some),
+                    finite => z_turns(&finite).map(Some),
                 })
                 .map(|turns| (o.clone(), turns))
         })
@@ -187,6 +190,7 @@ mod tests {
             bbox_size_m: size,
             object_from_bbox: Isometry3::translation(0.0, 0.0, bbox_z),
             mesh: None,
+            perceived_symmetry: None,
         }
     }
 

@@ -156,7 +156,8 @@ pub fn scene_from_observation(
 /// Object properties to plan and check with: those of the skills' objects, which their programs
 /// and keypoint frames were learned with (the first skill naming an object gives them);
 /// perceived ones for the other objects present (obstacles to the gripper and to what it puts
-/// down).
+/// down). The symmetry of the model the robot perceives an object with is the robot's in
+/// either case (`ObjectProperties::perceived_symmetry`).
 pub fn planning_properties<'s>(
     skills: impl IntoIterator<Item = &'s SkillContent>,
     perceived: &BTreeMap<String, ObjectProperties>,
@@ -170,7 +171,11 @@ pub fn planning_properties<'s>(
         }
     }
     for (name, p) in perceived {
-        properties.entry(name.clone()).or_insert_with(|| p.clone());
+        // The skills' box for their objects, but the robot's word on the model it perceives.
+        let known = properties.entry(name.clone()).or_insert_with(|| p.clone());
+        if p.perceived_symmetry.is_some() {
+            known.perceived_symmetry = p.perceived_symmetry.clone();
+        }
     }
     properties
 }
@@ -699,6 +704,7 @@ impl Run<'_> {
                     let symmetric = symmetric_about_axis(
                         objects.iter().filter(|o| !self.turns.contains_key(*o)),
                         std::iter::once(&current).chain(&following).map(|s| &s.1),
+                        &scene,
                     );
                     let tried_variants =
                         scene_variants(&scene, &objects, self.params.max_pose_variants)

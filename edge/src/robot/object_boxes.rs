@@ -8,6 +8,7 @@
 use std::collections::BTreeMap;
 
 use fmimic_shared::model::ObjectProperties;
+use fmimic_shared::model::model_symmetry::mesh_symmetry;
 
 use super::{ErrorCode, ObjectBox, Robot, RobotError};
 
@@ -31,6 +32,17 @@ pub fn properties_of_boxes(boxes: &[ObjectBox]) -> BTreeMap<String, ObjectProper
                     bbox_size_m: b.bbox_size_m,
                     object_from_bbox: b.object_from_bbox,
                     mesh: None,
+                    perceived_symmetry: b.model.as_ref().and_then(|m| {
+                        mesh_symmetry(m)
+                            .inspect_err(|e| {
+                                log::warn!(
+                                    "object {}: perceived model unusable ({e}); its symmetry is \
+                                     the skills' own",
+                                    b.name
+                                );
+                            })
+                            .ok()
+                    }),
                 },
             )
         })
@@ -115,6 +127,7 @@ mod tests {
                     name: "lid".into(),
                     bbox_size_m: [0.18, 0.18, 0.036],
                     object_from_bbox: Isometry3::translation(0.0, 0.0, 0.015),
+                    model: None,
                 }]),
             }
         }
@@ -144,6 +157,7 @@ mod tests {
             name: "block_2".into(),
             bbox_size_m: [0.04, 0.04, 0.04],
             object_from_bbox: Isometry3::translation(0.0, 0.0, 0.02),
+            model: None,
         }];
         let p = properties_of_boxes(&boxes);
         let b = &p["block_2"];

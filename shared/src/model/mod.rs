@@ -7,6 +7,7 @@ mod constraints;
 mod grounded;
 mod hash;
 mod keypoints;
+pub mod model_symmetry;
 mod object;
 pub mod packed;
 mod plan;
@@ -20,6 +21,7 @@ pub use constraints::{GraspRegion, ProgramLanguage, SemanticConstraint, SkillPro
 pub use grounded::{EntityTrack, GroundedDemo};
 pub use hash::ContentHash;
 pub use keypoints::{Interaction, KeypointFrame, TimedPose, Waypoint};
+pub use model_symmetry::{common_symmetry, model_symmetry};
 pub use object::{MAX_MESH_VERTICES, ObjectMesh, ObjectProperties};
 pub use packed::PackedF64;
 pub use plan::{Plan, Relation, RelationKind, TaskObject};

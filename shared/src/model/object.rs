@@ -3,7 +3,7 @@
 use nalgebra::Isometry3;
 use serde::{Deserialize, Serialize};
 
-use super::{ContentHash, packed, pose};
+use super::{ContentHash, Symmetry, packed, pose};
 use crate::validate::{self as v, Validate, ValidationError};
 
 /// Properties P_o of an object, as the reasoner and the skill program see them.
@@ -20,6 +20,12 @@ pub struct ObjectProperties {
     pub object_from_bbox: Isometry3<f64>,
     /// The object's mesh in the bank, when known.
     pub mesh: Option<ContentHash>,
+    /// The rotational symmetry of the model a robot perceives the object with, on the robot's
+    /// scene, when its perception reports one (`Finite` with no rotations: that model keeps
+    /// no turn). A skill takes the object's pose modulo only the turns both this and its own
+    /// demos' models keep (`model_symmetry::applicable_symmetry`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub perceived_symmetry: Option<Symmetry>,
 }
 
 /// A triangle mesh in the object frame (metres), referenced by [`ContentHash`].

@@ -63,6 +63,14 @@ pub struct SkillContent {
     /// the canonical frame (`canonical_pose`), and so must the perceived poses be.
     #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
     pub symmetries: BTreeMap<String, Symmetry>,
+    /// Of a symmetric object's equal frames, the turn about its z axis (`[x, y, z, w]`) from
+    /// the one its keypoint frames are in to the one nearest its partner's at the end of the
+    /// demo's motion, when that is not the same (`learner::symmetric_turn::mating_turn`): the
+    /// frame a scene object is met in when the model the robot perceives it with keeps none of
+    /// the symmetry's turns (an arch peg, where the demo's was hexagonal). Mating parts share
+    /// their frame convention, a peg's model and its hole's.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub mating_turns: BTreeMap<String, [f64; 4]>,
     /// A sweep's goal: the small objects the tool (O_s) pushes into the region O_m (the
     /// demos' segments' `gathered`). After the motion the executor checks that they lie in
     /// O_m's bounding box and corrects the stroke towards one left short (docs/EXECUTOR.md).

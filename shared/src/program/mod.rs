@@ -180,6 +180,7 @@ fn placeholder_inputs() -> ProgramInputs {
         bbox_size_m: [0.1, 0.1, 0.1],
         object_from_bbox: Isometry3::identity(),
         mesh: None,
+        perceived_symmetry: None,
     };
     ProgramInputs {
         master: object("master"),

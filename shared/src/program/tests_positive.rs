@@ -17,6 +17,7 @@ pub(super) fn inputs() -> ProgramInputs {
         bbox_size_m: size,
         object_from_bbox: Isometry3::new(Vector3::new(0.0, 0.0, size[2] / 2.0), Vector3::zeros()),
         mesh: None,
+        perceived_symmetry: None,
     };
     ProgramInputs {
         master: object("plate", [0.24, 0.18, 0.02]),

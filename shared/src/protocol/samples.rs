@@ -79,6 +79,7 @@ fn cup() -> ObjectProperties {
         bbox_size_m: [0.08, 0.08, 0.1],
         object_from_bbox: pose(0.0, 0.0, 0.05, 0.0),
         mesh: Some(ContentHash::of_bytes(b"cup mesh")),
+        perceived_symmetry: None,
     }
 }
 
@@ -151,6 +152,7 @@ fn skill() -> Skill {
         program_error: None,
         open_width_m: None,
         symmetries: Default::default(),
+        mating_turns: BTreeMap::new(),
         gathered: Vec::new(),
     };
     let mut s = Skill::new_candidate("pour_cup_to_bowl".into(), 2, 1_700_000_000_000, content);

@@ -106,6 +106,7 @@ mod tests {
             bbox_size_m: [0.2, 0.04, 0.03],
             object_from_bbox: Isometry3::identity(),
             mesh: None,
+            perceived_symmetry: None,
         };
         let request = GraspGroupingRequest {
             subtask_text: "grasp the brush".into(),

@@ -362,6 +362,7 @@ mod tests {
                 bbox_size_m: [0.1, 0.08, 0.1],
                 object_from_bbox: Isometry3::identity(),
                 mesh: None,
+                perceived_symmetry: None,
             },
             grasps: Vec::new(),
             image_png: image,

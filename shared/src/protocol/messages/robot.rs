@@ -4,7 +4,7 @@
 use nalgebra::Isometry3;
 use serde::{Deserialize, Serialize};
 
-use crate::model::pose;
+use crate::model::{ObjectMesh, pose};
 use crate::protocol::codec::Message;
 use crate::validate::{self as v, Validate, ValidationError};
 
@@ -125,7 +125,15 @@ pub struct ObjectBox {
     pub bbox_size_m: [f64; 3],
     #[serde(with = "pose")]
     pub object_from_bbox: Isometry3<f64>,
+    /// The model the robot perceives the object with (a pose tracker's mesh, in the frame of
+    /// the pose it reports), when it has one: the edge tells from it which of a skill's
+    /// symmetry turns this object keeps. A sim bridge sends the object's colliding geometry.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub model: Option<ObjectMesh>,
 }
+
+/// Most vertices of a perceived object model.
+pub const MAX_MODEL_VERTICES: usize = 200_000;
 
 /// Longest edge of a perceived bounding box (m).
 pub const MAX_BBOX_EDGE_M: f64 = 10.0;
@@ -236,7 +244,12 @@ impl Validate for ObjectBox {
                 });
             }
         }
-        v::pose("object_from_bbox", &self.object_from_bbox)
+        v::pose("object_from_bbox", &self.object_from_bbox)?;
+        if let Some(model) = &self.model {
+            v::items("model.vertices", model.vertices.len(), MAX_MODEL_VERTICES)?;
+            model.validate().map_err(|e| v::prefix("model", e))?;
+        }
+        Ok(())
     }
 }
 
@@ -336,6 +349,7 @@ mod tests {
             name: "saucepan".into(),
             bbox_size_m: [0.29, 0.17, 0.07],
             object_from_bbox: Isometry3::translation(0.06, 0.0, 0.035),
+            model: None,
         }
     }
 
@@ -383,6 +397,38 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("(saucepan).object_from_bbox"), "{e}");
+        // A perceived model with a NaN vertex or a triangle past its vertices.
+        let model = crate::model::ObjectMesh {
+            schema_version: SCHEMA_VERSION,
+            vertices: vec![[0.0; 3], [0.1, 0.0, 0.0], [0.0, 0.1, 0.0]],
+            triangles: vec![[0, 1, 2]],
+        };
+        let mut b = saucepan();
+        b.model = Some(model.clone());
+        assert!(reply(vec![b.clone()]).validate().is_ok());
+        let back: RobotReply = decode(&encode(&reply(vec![b])).unwrap()).unwrap();
+        assert_eq!(
+            back.response,
+            reply(vec![ObjectBox {
+                model: Some(model.clone()),
+                ..saucepan()
+            }])
+            .response
+        );
+        let mut nan = model.clone();
+        nan.vertices[1][2] = f64::NAN;
+        let mut past = model;
+        past.triangles[0][2] = 3;
+        for (bad, field) in [(nan, "model.vertices[1]"), (past, "model.triangles[0]")] {
+            let b = ObjectBox {
+                model: Some(bad),
+                ..saucepan()
+            };
+            let e = decode::<RobotReply>(&foreign(&reply(vec![b])))
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains(&format!("(saucepan).{field}")), "{e}");
+        }
         // A flat object (a mark on the table) has a zero edge.
         let mut flat = saucepan();
         flat.bbox_size_m[2] = 0.0;

@@ -206,6 +206,7 @@ pub(crate) mod test_support {
             bbox_size_m: size,
             object_from_bbox: Isometry3::translation(0.0, 0.0, size[2] / 2.0),
             mesh: None,
+            perceived_symmetry: None,
         }
     }
 
