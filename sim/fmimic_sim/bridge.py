@@ -142,15 +142,20 @@ def _geom_points(model, g: int) -> np.ndarray:
                               for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
 
 
+def _object_geoms(model, name: str) -> list[int]:
+    """The geoms of object `name`'s own body that model it: the colliding ones (all if none
+    collides), a plane left out."""
+    b = model.body(name).id
+    geoms = [g for g in range(model.ngeom)
+             if model.geom_bodyid[g] == b and int(model.geom_type[g]) != mujoco.mjtGeom.mjGEOM_PLANE]
+    return [g for g in geoms if model.geom_contype[g] or model.geom_conaffinity[g]] or geoms
+
+
 def object_box(model, name: str) -> tuple[np.ndarray, np.ndarray]:
     """(edge lengths, centre) of the axis-aligned box in the body frame of object `name`
     around its own geoms: the colliding ones (all if none collides), as learning models an
     object; a plane is left out."""
-    b = model.body(name).id
-    geoms = [g for g in range(model.ngeom)
-             if model.geom_bodyid[g] == b and int(model.geom_type[g]) != mujoco.mjtGeom.mjGEOM_PLANE]
-    colliding = [g for g in geoms if model.geom_contype[g] or model.geom_conaffinity[g]]
-    geoms = colliding or geoms
+    geoms = _object_geoms(model, name)
     if not geoms:
         raise SimError(f"object {name}: no geometry to bound")
     lo, hi = np.full(3, np.inf), np.full(3, -np.inf)
@@ -225,12 +230,8 @@ def object_model(model, name: str) -> dict:
     """The object's colliding geoms (all if none collides; a plane left out) as one triangle
     mesh in its body frame, as `ObjectMesh` — the model the robot's perception would track it
     with."""
-    b = model.body(name).id
-    geoms = [g for g in range(model.ngeom)
-             if model.geom_bodyid[g] == b and int(model.geom_type[g]) != mujoco.mjtGeom.mjGEOM_PLANE]
-    geoms = [g for g in geoms if model.geom_contype[g] or model.geom_conaffinity[g]] or geoms
     verts, faces = [], []
-    for g in geoms:
+    for g in _object_geoms(model, name):
         piece = _geom_mesh(model, g)
         if piece is None:
             continue
