@@ -18,14 +18,15 @@ use super::object_model::ObjectModel;
 /// Sample points a symmetry test moves.
 const TEST_POINTS: usize = 500;
 /// Turns (radians) that a continuous symmetry must survive: multiples of 2π/7, which no
-/// discrete order the sim uses (2, 3, 4, 6, 8, 16) contains.
+/// discrete order the sim uses (2, 3, 4, 6, 8, 12, 16) contains.
 const CONTINUOUS_TEST_TURNS: [f64; 3] = [
     2.0 * std::f64::consts::PI / 7.0,
     4.0 * std::f64::consts::PI / 7.0,
     6.0 * std::f64::consts::PI / 7.0,
 ];
-/// Discrete orders tried about each candidate axis, the highest first.
-const DISCRETE_ORDERS: [u32; 6] = [8, 6, 5, 4, 3, 2];
+/// Discrete orders tried about each candidate axis, the highest first (12: the sim's cups of
+/// 12 wall panels, no cylinder to the continuous test, whose 30° turns are exact).
+const DISCRETE_ORDERS: [u32; 7] = [12, 8, 6, 5, 4, 3, 2];
 /// Most rotations a discrete group may hold (the cube's full group has 24).
 const MAX_GROUP: usize = 60;
 
@@ -75,9 +76,14 @@ impl ObjectSymmetry {
         let normals = cloud.normals.as_ref().ok_or(GeometryError::EmptyInput {
             what: "model normals",
         })?;
-        let center = cloud.centroid().ok_or(GeometryError::EmptyInput {
-            what: "object model",
-        })?;
+        // The surface's own centroid, from its triangles: the samples' centroid is off it by
+        // their randomness (0.9 mm on a 3 cm button cap, which the quarter turn about it then
+        // moves 1.2 mm, past the 1 mm bound).
+        let center = surface_centroid(&model.mesh)
+            .or_else(|| cloud.centroid())
+            .ok_or(GeometryError::EmptyInput {
+                what: "object model",
+            })?;
         let tree = KdTree3::new(&cloud.points)?;
         let step = cloud.points.len().div_ceil(TEST_POINTS).max(1);
         let tests: Vec<Point3<f64>> = cloud.points.iter().step_by(step).copied().collect();
@@ -270,6 +276,21 @@ impl ObjectSymmetry {
 }
 
 /// The object frame's axes and the principal axes of the points, without near-duplicates.
+/// The area-weighted centroid of a mesh's surface; `None` for a mesh of no area.
+fn surface_centroid(mesh: &fmimic_shared::geometry::TriangleMesh) -> Option<Point3<f64>> {
+    let (mut sum, mut area) = (Vector3::zeros(), 0.0);
+    for t in &mesh.triangles {
+        let [a, b, c] = t.map(|k| mesh.vertices.get(k).copied());
+        let (Some(a), Some(b), Some(c)) = (a, b, c) else {
+            continue;
+        };
+        let w = (b - a).cross(&(c - a)).norm() / 2.0;
+        sum += w * (a.coords + b.coords + c.coords) / 3.0;
+        area += w;
+    }
+    (area > 0.0).then(|| Point3::from(sum / area))
+}
+
 fn candidate_axes(points: &[Point3<f64>], center: &Point3<f64>) -> Vec<Unit<Vector3<f64>>> {
     let covariance = points.iter().fold(Matrix3::zeros(), |a, p| {
         let d = p - center;
@@ -442,6 +463,16 @@ mod tests {
         )]))
         .unwrap();
         assert_eq!(square.discrete.len(), 8, "a square prism: D4");
+
+        // The unseen button: a 3 × 3 × 2 cm cap standing on its origin.
+        let cap = ObjectSymmetry::of(&model(vec![(
+            PieceShape::Box {
+                half_extents: Vector3::new(0.015, 0.015, 0.01),
+            },
+            Isometry3::translation(0.0, 0.0, 0.01),
+        )]))
+        .unwrap();
+        assert_eq!(cap.discrete.len(), 8, "a square cap: D4 {cap:?}");
     }
 
     #[test]

@@ -9,7 +9,7 @@ use super::object_properties::{
 };
 
 /// Clearance on each side of the grasped part when the fingers come down over it (m).
-pub(super) const SIDE_CLEARANCE_M: f64 = 0.012;
+const SIDE_CLEARANCE_M: f64 = 0.012;
 /// Samples further apart than this across the fingers are separate parts (m).
 pub(super) const PART_GAP_M: f64 = 0.004;
 /// Least room between a finger's outer face and the next part (m).
@@ -28,35 +28,6 @@ fn part_indices(ys: &[f64]) -> Option<(usize, usize)> {
         hi += 1;
     }
     Some((lo, hi))
-}
-
-/// The across-finger extent (lowest, highest) of the part that spans the closing centre among
-/// the coordinates `ys` (sorted here): from the nearest sample on either side of the centre when
-/// both lie within `solid_m` of it (a solid's two faces, sampled on its surface only, with
-/// nothing between them), else from the nearest sample alone, grown by gaps under
-/// [`PART_GAP_M`].
-pub(super) fn part_spanning_centre(ys: &mut [f64], solid_m: f64) -> Option<(f64, f64)> {
-    ys.sort_by(f64::total_cmp);
-    let (mut lo, mut hi) = part_indices(ys)?;
-    let below = ys
-        .iter()
-        .rposition(|&y| y <= 0.0)
-        .filter(|&i| ys[i] >= -solid_m);
-    let above = ys
-        .iter()
-        .position(|&y| y >= 0.0)
-        .filter(|&i| ys[i] <= solid_m);
-    if let (Some(b), Some(a)) = (below, above) {
-        lo = lo.min(b);
-        hi = hi.max(a);
-        while lo > 0 && ys[lo] - ys[lo - 1] < PART_GAP_M {
-            lo -= 1;
-        }
-        while hi + 1 < ys.len() && ys[hi + 1] - ys[hi] < PART_GAP_M {
-            hi += 1;
-        }
-    }
-    Some((ys[lo], ys[hi]))
 }
 
 /// The opening (m) for a grasp `object_from_gripper` (TCP frame: y closing, z approach) of the

@@ -21,9 +21,11 @@
 
 use nalgebra::{Isometry3, Point3, Translation3};
 
-use super::grasp_opening::{PART_GAP_M, SIDE_CLEARANCE_M, part_spanning_centre};
+use super::grasp_opening::{PART_GAP_M, grasp_opening_m};
 use super::keypoint_waypoint_extraction::GraspInteraction;
-use super::object_properties::{FINGER_DEPTH_M, FINGER_LENGTH_M, FINGER_THICKNESS_M, FINGER_TIP_M};
+use super::object_properties::{
+    FINGER_DEPTH_M, FINGER_LENGTH_M, FINGER_THICKNESS_M, FINGER_TIP_M, MAX_OPENING_M,
+};
 
 /// How far short of a wider part the fingertips stop (m).
 pub const TIP_CLEARANCE_M: f64 = 0.002;
@@ -32,9 +34,6 @@ pub const TIP_CLEARANCE_M: f64 = 0.002;
 const BAND_M: f64 = 0.005;
 /// A sample this far outside the pinched part across the fingers belongs to a wider part (m).
 const WIDER_M: f64 = 0.001;
-/// Samples on both sides of the grasp point within this of it are one solid part's faces (m):
-/// the person pinched material.
-const SOLID_M: f64 = 0.02;
 /// The most a grasp is backed off along its approach (m); a grasp needing more is left deep.
 const MAX_BACK_OFF_M: f64 = 0.012;
 /// The most a grasp is moved across the fingers (m): further off, the person held something
@@ -62,28 +61,38 @@ impl Seat {
     }
 }
 
-/// The seat of the grasp `object_from_gripper` on the object with surface samples
-/// `points_in_object`; the identity where no part lies between the fingers at the grasp point.
-pub fn seat_grasp(points_in_object: &[Point3<f64>], object_from_gripper: &Isometry3<f64>) -> Seat {
+/// The seat of the grasp `object_from_gripper`, its fingers opened `open_width_m`, on the object
+/// with surface samples `points_in_object`; the identity where nothing lies between the fingers
+/// at the grasp point.
+pub fn seat_grasp(
+    points_in_object: &[Point3<f64>],
+    object_from_gripper: &Isometry3<f64>,
+    open_width_m: f64,
+) -> Seat {
     let gripper_from_object = object_from_gripper.inverse();
+    let half_open = open_width_m / 2.0;
     // Samples in the slab the fingers sweep as they close (across their depth, along x).
     let slab: Vec<Point3<f64>> = points_in_object
         .iter()
         .map(|p| gripper_from_object * p)
         .filter(|p| p.x.abs() <= FINGER_DEPTH_M / 2.0 + PART_GAP_M)
         .collect();
-    // The pinched part: the band's samples joined to the one nearest the closing centre.
-    let mut band: Vec<f64> = slab
-        .iter()
-        .filter(|p| p.z.abs() <= BAND_M)
-        .map(|p| p.y)
-        .collect();
-    let Some((lo, hi)) = part_spanning_centre(&mut band, SOLID_M) else {
+    // The extent across the fingers of what lies between them (within their opening) among
+    // `samples`: where the closing fingers first touch, each from its side.
+    let extent = |samples: &mut dyn Iterator<Item = &Point3<f64>>| {
+        samples
+            .filter(|p| p.y.abs() <= half_open)
+            .fold(None, |e: Option<(f64, f64)>, p| {
+                Some(e.map_or((p.y, p.y), |(lo, hi)| (lo.min(p.y), hi.max(p.y))))
+            })
+    };
+    // The pinched part: what lies between the fingers in the band at the grasp point.
+    let Some((lo, hi)) = extent(&mut slab.iter().filter(|p| p.z.abs() <= BAND_M)) else {
         return Seat::identity();
     };
-    // 1. The nearest wider part beyond the band, within reach of the fingers opened for the
-    //    pinched part (their outer faces), bounds how deep the tips may go.
-    let reach = lo.abs().max(hi.abs()) + SIDE_CLEARANCE_M + FINGER_THICKNESS_M;
+    // 1. The nearest wider part beyond the band, between the fingers or under them, bounds how
+    //    deep the tips may go.
+    let reach = half_open + FINGER_THICKNESS_M;
     let wider = slab
         .iter()
         .filter(|p| {
@@ -97,19 +106,14 @@ pub fn seat_grasp(points_in_object: &[Point3<f64>], object_from_gripper: &Isomet
     } else {
         0.0
     };
-    // 2. The part between the finger pads once backed off, centred across them.
-    let mut pads: Vec<f64> = slab
-        .iter()
-        .filter(|p| {
-            let z = p.z + back_off_m;
-            (FINGER_TIP_M - FINGER_LENGTH_M..=FINGER_TIP_M).contains(&z)
-        })
-        .map(|p| p.y)
-        .collect();
-    let centring_m = part_spanning_centre(&mut pads, SOLID_M)
-        .map(|(lo, hi)| (lo + hi) / 2.0)
-        .filter(|m| m.abs() <= MAX_CENTRING_M)
-        .unwrap_or(0.0);
+    // 2. What lies between the finger pads once backed off, centred across them.
+    let centring_m = extent(&mut slab.iter().filter(|p| {
+        let z = p.z + back_off_m;
+        (FINGER_TIP_M - FINGER_LENGTH_M..=FINGER_TIP_M).contains(&z)
+    }))
+    .map(|(lo, hi)| (lo + hi) / 2.0)
+    .filter(|m| m.abs() <= MAX_CENTRING_M)
+    .unwrap_or(0.0);
     Seat {
         back_off_m,
         centring_m,
@@ -123,7 +127,9 @@ pub fn seated(
     grasp: GraspInteraction,
     points_in_object: &[Point3<f64>],
 ) -> (GraspInteraction, Seat) {
-    let seat = seat_grasp(points_in_object, &grasp.object_from_gripper);
+    let open_width_m =
+        grasp_opening_m(points_in_object, &grasp.object_from_gripper).unwrap_or(MAX_OPENING_M);
+    let seat = seat_grasp(points_in_object, &grasp.object_from_gripper, open_width_m);
     let o = seat.gripper_from_seated;
     let approach = grasp
         .approach
@@ -195,7 +201,7 @@ mod tests {
         // Pinched 2 mm below the block's middle and 0.9 mm off its centre across the fingers:
         // the tips (15 mm down) would reach 28 mm, under the shaft's top at 30 mm.
         let grasp = top_down(0.0, 0.0009, 0.043);
-        let seat = seat_grasp(&peg(), &grasp);
+        let seat = seat_grasp(&peg(), &grasp, 0.052);
         // Backed off to tips 2 mm above the shaft: TCP at 30 + 15 + 2 = 47 mm.
         assert!((seat.back_off_m - 0.004).abs() < 2e-4, "{seat:?}");
         let seated = grasp * seat.gripper_from_seated;
@@ -209,7 +215,7 @@ mod tests {
     #[test]
     fn a_pinch_high_on_the_block_is_only_centred() {
         let grasp = top_down(0.0, -0.002, 0.05);
-        let seat = seat_grasp(&peg(), &grasp);
+        let seat = seat_grasp(&peg(), &grasp, 0.052);
         assert_eq!(seat.back_off_m, 0.0, "{seat:?}");
         let seated = grasp * seat.gripper_from_seated;
         assert!(seated.translation.y.abs() < 2e-4, "{seated:?}");
@@ -220,10 +226,35 @@ mod tests {
     fn a_grasp_on_a_uniform_bar_and_one_on_nothing_are_left_as_they_are() {
         // A bar 1.2 cm across the fingers, 10 cm deep along the approach: no wider part.
         let bar = box_surface([0.0, 0.0, 0.0], [0.03, 0.006, 0.05]);
-        let seat = seat_grasp(&bar, &top_down(0.0, 0.0, 0.02));
+        let seat = seat_grasp(&bar, &top_down(0.0, 0.0, 0.02), 0.036);
         assert_eq!(seat.back_off_m, 0.0);
         assert!(seat.centring_m.abs() < 2e-4, "{seat:?}");
-        let away = seat_grasp(&bar, &top_down(0.5, 0.5, 0.5));
+        let away = seat_grasp(&bar, &top_down(0.5, 0.5, 0.5), 0.036);
         assert_eq!(away, Seat::identity());
+    }
+
+    #[test]
+    fn a_hollow_cup_held_across_is_centred_on_the_cup_not_on_a_wall() {
+        // A cup 5.4 cm across (walls of 4 mm, open at the top) held across from the side, its
+        // TCP 6 mm off the axis, the fingers opened 8 cm: they close on the outer walls.
+        let mut cup = Vec::new();
+        for k in 0..12 {
+            let a = std::f64::consts::TAU * k as f64 / 12.0;
+            let wall = box_surface([0.0, 0.0, 0.05], [0.002, 0.007, 0.05]);
+            let turn = UnitQuaternion::from_axis_angle(&nalgebra::Vector3::z_axis(), a);
+            cup.extend(
+                wall.into_iter()
+                    .map(|p| turn * Point3::new(p.x + 0.025, p.y, p.z)),
+            );
+        }
+        // Approach along the object's −x (TCP z), closing along its y, at mid height.
+        let side = Isometry3::from_parts(
+            Translation3::new(0.0, 0.006, 0.05),
+            UnitQuaternion::from_euler_angles(0.0, -std::f64::consts::FRAC_PI_2, 0.0),
+        );
+        let seat = seat_grasp(&cup, &side, 0.08);
+        let seated = side * seat.gripper_from_seated;
+        assert!(seated.translation.y.abs() < 1e-3, "{seat:?}");
+        assert_eq!(seat.back_off_m, 0.0, "{seat:?}");
     }
 }
