@@ -123,9 +123,7 @@ def _geom_points(model, g: int) -> np.ndarray:
     size = model.geom_size[g]
     G = mujoco.mjtGeom
     if t == G.mjGEOM_MESH:
-        m = model.geom_dataid[g]
-        va, vn = model.mesh_vertadr[m], model.mesh_vertnum[m]
-        return model.mesh_vert[va:va + vn].astype(float)
+        return _geom_mesh(model, g)[0]
     if t == G.mjGEOM_CYLINDER:
         a = np.linspace(0.0, 2.0 * math.pi, _RING, endpoint=False)
         ring = np.stack([size[0] * np.cos(a), size[0] * np.sin(a)], axis=1)

@@ -23,8 +23,9 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
+use fmimic_shared::geometry::to_parry;
 use nalgebra::{Isometry3, Point3, Quaternion, Translation3, UnitQuaternion, Vector3};
-use parry3d::math::{Pose, Rot3, Vec3};
+use parry3d::math::{Pose, Vec3};
 use parry3d::query;
 use parry3d::shape::SharedShape;
 
@@ -291,15 +292,6 @@ fn object_shape(object: &ObjectDescription) -> Result<TrueShape, String> {
         vertices: model.mesh.vertices,
         centroid,
     })
-}
-
-fn to_parry(p: &Isometry3<f64>) -> Pose {
-    let t = p.translation.vector;
-    let q = p.rotation.quaternion();
-    Pose::from_parts(
-        Vec3::new(t.x as f32, t.y as f32, t.z as f32),
-        Rot3::from_xyzw(q.i as f32, q.j as f32, q.k as f32, q.w as f32).normalize(),
-    )
 }
 
 /// An entity placed in one frame: its pieces' poses (any common frame) and sphere centres.

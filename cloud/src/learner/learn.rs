@@ -615,12 +615,11 @@ fn learn_prepared(
     // An object's mating turn holds for every skill of the task that has it symmetric: their
     // keypoint frames are all in the frame the demo's grasp took it in (a held object's track
     // is the hand's, `held_object`), and the executor meets the object in one frame.
-    let mating: BTreeMap<String, [f64; 4]> = skills
-        .iter()
-        .flat_map(|s| s.content.mating_turns.iter())
-        .rev()
-        .map(|(name, turn)| (name.clone(), *turn))
-        .collect();
+    // The first skill's turn for an object holds.
+    let mut mating: BTreeMap<String, [f64; 4]> = BTreeMap::new();
+    for (name, turn) in skills.iter().flat_map(|s| &s.content.mating_turns) {
+        mating.entry(name.clone()).or_insert(*turn);
+    }
     for s in &mut skills {
         for (name, turn) in &mating {
             if s.content.symmetries.contains_key(name) {

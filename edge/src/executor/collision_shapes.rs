@@ -1,8 +1,9 @@
 //! The shapes feasibility checks for collisions (parry3d): the gripper's palm, flange and
 //! fingers in its TCP frame, and the scene's objects as their oriented bounding boxes.
 
+use fmimic_shared::geometry::to_parry;
 use nalgebra::{Isometry3, Translation3, Vector3};
-use parry3d::math::{Pose, Rot3, Vec3};
+use parry3d::math::{Pose, Vec3};
 use parry3d::query;
 use parry3d::shape::Cuboid;
 
@@ -99,15 +100,6 @@ pub fn scene_shapes(scene: &[SceneObject], table_z_m: Option<f64>) -> Vec<SceneS
         });
     }
     shapes
-}
-
-fn to_parry(p: &Isometry3<f64>) -> Pose {
-    let t = p.translation.vector;
-    let q = p.rotation.quaternion();
-    Pose::from_parts(
-        Vec3::new(t.x as f32, t.y as f32, t.z as f32),
-        Rot3::from_xyzw(q.i as f32, q.j as f32, q.k as f32, q.w as f32).normalize(),
-    )
 }
 
 fn cuboid(h: &[f64; 3]) -> Cuboid {

@@ -36,7 +36,7 @@ pub use depth_projection::{
 pub use otsu::{OtsuConfig, OtsuSplit, otsu};
 pub use se3::{
     QUATERNION_NORM_TOLERANCE, average_poses, check_pose, check_poses, exp_se3, interpolate,
-    interpolate_screw, log_se3, rotation_angle, slerp, translation_distance,
+    interpolate_screw, log_se3, rotation_angle, slerp, to_parry, translation_distance,
 };
 pub use squish_e::{SquishEConfig, StampedPose, max_sed_error, pose_sed, squish_e};
 

@@ -210,6 +210,17 @@ pub fn average_poses(
     ))
 }
 
+/// `p` as a parry3d pose (single precision, the collision queries' own), its rotation
+/// renormalised after the cast.
+pub fn to_parry(p: &Isometry3<f64>) -> parry3d::math::Pose {
+    let t = p.translation.vector;
+    let q = p.rotation.quaternion();
+    parry3d::math::Pose::from_parts(
+        parry3d::math::Vec3::new(t.x as f32, t.y as f32, t.z as f32),
+        parry3d::math::Rot3::from_xyzw(q.i as f32, q.j as f32, q.k as f32, q.w as f32).normalize(),
+    )
+}
+
 #[cfg(test)]
 mod tests {
     use std::f64::consts::PI;
