@@ -11,7 +11,7 @@ use std::time::Instant;
 use fmimic_shared::geometry::{
     BackProjectionOptions, GeometryError, InstanceMask, back_project_depth,
 };
-use fmimic_shared::model::{ContentHash, EntityTrack, GroundedDemo, Segment, TimedPose};
+use fmimic_shared::model::{ContentHash, EntityTrack, GroundedDemo, Phase, Segment, TimedPose};
 use fmimic_shared::reasoner::Reasoner;
 use fmimic_shared::validate::{SCHEMA_VERSION, Validate, ValidationError};
 use nalgebra::{Isometry3, Point3, Vector3};
@@ -311,6 +311,17 @@ pub fn ground(
             source,
         }
     };
+    // The frames each object is held in: its grasp segments, whose markers are the fingers
+    // closing on it and opening (a manipulation segment of a held object may outlast the hold:
+    // a peg left in its hole stays in contact with the board). The hand's motion predicts it
+    // there.
+    let held_in = |name: &str, frame: u64| {
+        labels.iter().any(|l| {
+            l.phase == Phase::Grasp
+                && l.master == name
+                && (l.begin_frame..=l.end_frame).contains(&frame)
+        })
+    };
     let raw_tracks: Vec<(usize, Vec<(u64, PoseEstimate)>)> = involved
         .par_iter()
         .map(|&i| {
@@ -321,10 +332,17 @@ pub fn ground(
                 if let Some(up) = up_in_camera.get(frame) {
                     tracker.set_up_in_camera(up);
                 }
+                tracker.set_holder(
+                    gripper_track
+                        .get(frame)
+                        .filter(|_| held_in(&candidates[i].name, *frame))
+                        .map(|g| &g.pose),
+                );
                 if let Some(e) = tracker.track(points).map_err(geometry(*frame))? {
                     track.push((*frame, e));
                 }
             }
+            tracker.resolve_near_turns(&clouds[i], &mut track);
             Ok((i, track))
         })
         .collect::<Result<_, GroundingError>>()?;

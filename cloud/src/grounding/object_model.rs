@@ -80,7 +80,12 @@ fn piece_mesh(shape: &PieceShape) -> TriangleMesh {
             radius,
             half_length,
         } => {
-            let body = TriangleMesh::cylinder_with_caps(*radius, 2.0 * half_length, 48, false);
+            // The tube without either cap disc: a disc inside the capsule would make its two
+            // ends differ, and the model would not turn over as the capsule does.
+            let segments = 48;
+            let mut body =
+                TriangleMesh::cylinder_with_caps(*radius, 2.0 * half_length, segments, false);
+            body.triangles.retain(|t| !t.contains(&(2 * segments)));
             let cap = sphere(*radius, 3);
             TriangleMesh::merged(&[
                 body,
@@ -93,6 +98,69 @@ fn piece_mesh(shape: &PieceShape) -> TriangleMesh {
             triangles: faces.clone(),
         },
     }
+}
+
+/// Samples this close to another piece's solid are inside the object, metres.
+const INSIDE_TOLERANCE_M: f32 = 5e-4;
+
+/// The samples of the object's outer surface: a sample within [`INSIDE_TOLERANCE_M`] of two
+/// pieces' solids (its own and another) lies where pieces meet or inside one — the faces
+/// where a cup's wall panels overlap at its corners and meet its bottom, the cuts of a board
+/// made of convex prisms. No camera sees those faces; kept, they would make the model's
+/// turns look unlike the object's (a square board's quarter turn moves its inner cuts). A
+/// sample set the filter would empty, or pieces parry cannot shape, is kept whole.
+fn outer_surface(samples: PointCloud, pieces: &[&crate::ingest::ObjectPiece]) -> PointCloud {
+    if pieces.len() < 2 {
+        return samples;
+    }
+    let Some(solids) = pieces
+        .iter()
+        .map(|p| {
+            super::true_geometry::parry_shape(&p.shape).map(|(shape, piece_from_shape)| {
+                (
+                    shape,
+                    fmimic_shared::geometry::to_parry(&(p.object_from_piece * piece_from_shape)),
+                )
+            })
+        })
+        .collect::<Option<Vec<_>>>()
+    else {
+        return samples;
+    };
+    let keep: Vec<bool> = samples
+        .points
+        .iter()
+        .map(|p| {
+            let q = super::true_geometry::vec3(p);
+            solids
+                .iter()
+                .filter(|(shape, pose)| {
+                    shape.distance_to_point(pose, q, true) <= INSIDE_TOLERANCE_M
+                })
+                .count()
+                < 2
+        })
+        .collect();
+    if !keep.iter().any(|k| *k) {
+        return samples;
+    }
+    let mut out = PointCloud::new(
+        samples
+            .points
+            .iter()
+            .zip(&keep)
+            .filter(|(_, k)| **k)
+            .map(|(p, _)| *p)
+            .collect(),
+    );
+    out.normals = samples.normals.as_ref().map(|n| {
+        n.iter()
+            .zip(&keep)
+            .filter(|(_, k)| **k)
+            .map(|(n, _)| *n)
+            .collect()
+    });
+    out
 }
 
 impl ObjectModel {
@@ -110,8 +178,9 @@ impl ObjectModel {
             .map(|p| piece_mesh(&p.shape).transformed(&p.object_from_piece))
             .collect();
         let mesh = TriangleMesh::merged(&parts);
-        // Sampled as the edge samples a model it perceives (`model_samples`).
-        let points_in_object = model_samples(&mesh)?;
+        // Sampled as the edge samples a model it perceives (`model_samples`), less the faces
+        // inside the object.
+        let points_in_object = outer_surface(model_samples(&mesh)?, &pieces);
         let (lo, hi) = points_in_object.bounds().ok_or(GeometryError::EmptyInput {
             what: "object model",
         })?;
@@ -149,6 +218,43 @@ mod tests {
                 collides: true,
             }],
         }
+    }
+
+    #[test]
+    fn faces_inside_the_object_are_not_sampled() {
+        // Two 4 cm cubes overlapping by 1 cm along x: the faces of each inside the other (and
+        // the overlap's) are inside the object.
+        let cube = |x: f64| ObjectPiece {
+            shape: PieceShape::Box {
+                half_extents: Vector3::new(0.02, 0.02, 0.02),
+            },
+            object_from_piece: Isometry3::translation(x, 0.0, 0.0),
+            collides: true,
+        };
+        let m = ObjectModel::from_description(&ObjectDescription {
+            pieces: vec![cube(0.0), cube(0.03)],
+            ..object(PieceShape::Sphere { radius: 0.01 })
+        })
+        .unwrap();
+        let inside = |p: &Point3<f64>, x: f64| {
+            (p.x - x).abs() < 0.019 && p.y.abs() < 0.019 && p.z.abs() < 0.019
+        };
+        let points = &m.points_in_object.points;
+        assert!(
+            points.iter().all(|p| !inside(p, 0.0) && !inside(p, 0.03)),
+            "a sample inside a cube"
+        );
+        // The outer surface is all there: every face of the union has samples.
+        for (axis, value) in [(0, -0.02), (0, 0.05), (1, 0.02), (1, -0.02), (2, 0.02)] {
+            assert!(
+                points.iter().any(|p| (p[axis] - value).abs() < 1e-6),
+                "no sample on the face {axis} = {value}"
+            );
+        }
+        assert_eq!(
+            m.points_in_object.normals.as_ref().map(Vec::len),
+            Some(points.len())
+        );
     }
 
     #[test]

@@ -130,6 +130,11 @@ pub struct ObjectTracker {
     /// The world's up direction in the camera frame, when known: a detection with no track
     /// before it picks the upright one of the poses the model's symmetry makes equivalent.
     up_in_camera: Option<Unit<Vector3<f64>>>,
+    /// The pose of the hand holding the object in the frame about to be tracked
+    /// (`camera_from_gripper`), when it is held then ([`Self::set_holder`]) …
+    holder: Option<Isometry3<f64>>,
+    /// … and in the frame of `last`.
+    last_holder: Option<Isometry3<f64>>,
 }
 
 /// A fine-stage-only track is kept from this fitness up (else coarse to fine).
@@ -173,6 +178,8 @@ impl ObjectTracker {
             flips,
             symmetry,
             up_in_camera: None,
+            holder: None,
+            last_holder: None,
             model,
             target,
             params,
@@ -205,6 +212,23 @@ impl ObjectTracker {
             .all(|v| v.is_finite())
             .then(|| Unit::try_new(*up_in_camera, 1e-9))
             .flatten();
+    }
+
+    /// Sets the pose of the hand holding the object in the next frame given to
+    /// [`Self::track`] (`camera_from_gripper` of that frame), or `None` when nothing holds it
+    /// then. Held in this frame and the last tracked one, the object is predicted to have
+    /// moved with the hand (its pose in the hand kept) instead of at constant velocity: a
+    /// lifted cup shows its walls only, whose ICP cannot see a slide along the cup's axis, and
+    /// a block half hidden by the fingers shows one face, which cannot see a slide across it;
+    /// ICP corrects what the view constrains and keeps the hand's motion for the rest. A
+    /// non-finite pose counts as none.
+    pub fn set_holder(&mut self, camera_from_holder: Option<&Isometry3<f64>>) {
+        self.holder = camera_from_holder
+            .filter(|h| {
+                h.translation.vector.iter().all(|v| v.is_finite())
+                    && h.rotation.coords.iter().all(|v| v.is_finite())
+            })
+            .copied();
     }
 
     /// The copy of a fresh detection the track continues with: the one nearest the last
@@ -631,12 +655,16 @@ impl ObjectTracker {
         let estimate = self.canonical_copy(points_in_camera, estimate)?;
         self.previous = None;
         self.last = Some(estimate);
+        self.last_holder = self.holder;
         Ok(estimate)
     }
 
     /// Where the object should be now: the last pose moved on by the last inter-frame motion.
     fn predicted(&self) -> Option<Isometry3<f64>> {
         let last = self.last?.camera_from_object;
+        if let (Some(now), Some(then)) = (self.holder, self.last_holder) {
+            return Some(renormalized(&(now * (then.inverse() * last))));
+        }
         // Renormalised: the product compounds rounding in the quaternion's norm
         // (n_k = n_{k-1}² · n_{k-2}), which grows without bound over a long track.
         let p = match self.previous {
@@ -711,12 +739,18 @@ impl ObjectTracker {
             self.stats.predicted += 1;
             self.previous = self.last;
             self.last = Some(e);
+            self.last_holder = self.holder;
             return Ok(Some(e));
         }
-        let recovered = match self.last {
-            Some(last) if self.params.recovery_distance_m > 3.0 * d => self.follow(
+        // From the last pose, or where the hand took it when it is held.
+        let recovery_start = match (self.holder, self.last_holder) {
+            (Some(_), Some(_)) => self.predicted(),
+            _ => self.last.map(|l| l.camera_from_object),
+        };
+        let recovered = match recovery_start {
+            Some(start) if self.params.recovery_distance_m > 3.0 * d => self.follow(
                 points_in_camera,
-                &last.camera_from_object,
+                &start,
                 &[self.params.recovery_distance_m, 3.0 * d, d],
                 n,
             )?,
@@ -726,6 +760,7 @@ impl ObjectTracker {
             self.stats.recovered += 1;
             self.previous = None;
             self.last = Some(e);
+            self.last_holder = self.holder;
             return Ok(Some(e));
         }
         // A weak track is replaced by a fresh detection only when that explains the view better.
@@ -747,8 +782,110 @@ impl ObjectTracker {
         if let Some(e) = estimate {
             self.previous = None;
             self.last = Some(e);
+            self.last_holder = self.holder;
         }
         Ok(estimate)
+    }
+}
+
+/// Mean advantage per frame (share of the view) a near-symmetric copy of a whole track must
+/// have over the track to replace it ([`ObjectTracker::resolve_near_turns`]).
+const NEAR_TURN_MARGIN: f64 = 0.01;
+/// A frame counts for a copy (or against it) when the scores differ by more than this.
+const NEAR_TURN_FRAME_MARGIN: f64 = 0.002;
+
+impl ObjectTracker {
+    /// How well a pose explains one view, for the choice among near-symmetric copies: the
+    /// share of the view (strided) within half a voxel of the model, less the share of the
+    /// model it would hide from the camera.
+    fn view_score(
+        &self,
+        points_in_camera: &[Point3<f64>],
+        camera_from_object: &Isometry3<f64>,
+    ) -> f64 {
+        let sample = strided(points_in_camera, VIEW_SAMPLE_POINTS);
+        if sample.is_empty() {
+            return 0.0;
+        }
+        let object_from_camera = camera_from_object.inverse();
+        let r = 0.5 * self.voxel_m;
+        let inliers = sample
+            .iter()
+            .filter(|p| {
+                self.target
+                    .tree()
+                    .nearest(&(object_from_camera * **p))
+                    .distance_sq
+                    <= r * r
+            })
+            .count();
+        let hidden = self.view_of(points_in_camera).map_or(0.0, |v| {
+            v.violation(&self.model_down.points, camera_from_object)
+        });
+        inliers as f64 / sample.len() as f64 - hidden
+    }
+
+    /// The choice among the model's near symmetries (`ObjectSymmetry::near_turns`) over the
+    /// whole track: frame to frame, a track stays on whichever copy its first detection found,
+    /// and a view without the telling part (a mug's handle turned away, a board's hole
+    /// foreshortened) cannot decide it. Every copy of the whole track (each pose turned by the
+    /// same near turn: the object is rigid) is scored on every tracked view, and a copy that
+    /// explains the views better by [`NEAR_TURN_MARGIN`] on average, and in more frames than
+    /// not, replaces the track. `clouds` are the observed points per frame, as tracked.
+    /// Returns the turn applied, if any.
+    pub fn resolve_near_turns(
+        &self,
+        clouds: &[(u64, Vec<Point3<f64>>)],
+        track: &mut [(u64, PoseEstimate)],
+    ) -> Option<Isometry3<f64>> {
+        let turns = &self.symmetry.near_turns;
+        if turns.is_empty() || track.is_empty() {
+            return None;
+        }
+        let views: std::collections::BTreeMap<u64, &[Point3<f64>]> =
+            clouds.iter().map(|(f, p)| (*f, p.as_slice())).collect();
+        let scored: Vec<(f64, Vec<f64>)> = track
+            .iter()
+            .filter_map(|(frame, e)| {
+                let view = views.get(frame)?;
+                let pose = e.camera_from_object;
+                Some((
+                    self.view_score(view, &pose),
+                    turns
+                        .iter()
+                        .map(|t| self.view_score(view, &(pose * t)))
+                        .collect(),
+                ))
+            })
+            .collect();
+        if scored.is_empty() {
+            return None;
+        }
+        let frames = scored.len() as f64;
+        let (best, advantage) = (0..turns.len())
+            .map(|k| {
+                (
+                    k,
+                    scored.iter().map(|(s0, s)| s[k] - s0).sum::<f64>() / frames,
+                )
+            })
+            .max_by(|a, b| a.1.total_cmp(&b.1))?;
+        let wins = scored
+            .iter()
+            .filter(|(s0, s)| s[best] - s0 > NEAR_TURN_FRAME_MARGIN)
+            .count();
+        let losses = scored
+            .iter()
+            .filter(|(s0, s)| s0 - s[best] > NEAR_TURN_FRAME_MARGIN)
+            .count();
+        if advantage < NEAR_TURN_MARGIN || wins <= losses {
+            return None;
+        }
+        let turn = turns[best];
+        for (_, e) in track.iter_mut() {
+            e.camera_from_object = renormalized(&(e.camera_from_object * turn));
+        }
+        Some(turn)
     }
 }
 
@@ -932,6 +1069,145 @@ mod tests {
             .filter(|(p, n)| n.dot(&p.coords) < -1e-3)
             .map(|(p, _)| *p)
             .collect()
+    }
+
+    /// A 9 × 9 × 2.5 cm slab with a 3 × 3 × 1.5 cm block on its top near one edge: its
+    /// quarter turns about z keep all but the block.
+    fn slab_with_a_block() -> ObjectModel {
+        let piece = |h: Vector3<f64>, at: Vector3<f64>| ObjectPiece {
+            shape: PieceShape::Box { half_extents: h },
+            object_from_piece: Isometry3::translation(at.x, at.y, at.z),
+            collides: true,
+        };
+        ObjectModel::from_description(&ObjectDescription {
+            name: "slab".into(),
+            mask_id: 1,
+            joint: "free".into(),
+            parent: String::new(),
+            pieces: vec![
+                piece(
+                    Vector3::new(0.045, 0.045, 0.0125),
+                    Vector3::new(0.0, 0.0, 0.0125),
+                ),
+                piece(
+                    Vector3::new(0.015, 0.015, 0.0075),
+                    Vector3::new(0.025, 0.0, 0.0325),
+                ),
+            ],
+        })
+        .unwrap()
+    }
+
+    #[test]
+    fn a_track_on_a_near_symmetric_copy_is_turned_back_when_the_views_tell() {
+        let model = slab_with_a_block();
+        let tracker = ObjectTracker::new(model.clone(), TrackerParams::default()).unwrap();
+        let near = &tracker.symmetry().near_turns;
+        let quarter = near
+            .iter()
+            .find(|t| {
+                (t.rotation.angle() - std::f64::consts::FRAC_PI_2).abs() < 1e-6
+                    && t.rotation.axis().is_some_and(|a| a.z.abs() > 0.999)
+            })
+            .copied()
+            .unwrap_or_else(|| panic!("no quarter turn: {:?}", tracker.symmetry()));
+        let camera_from_world = camera_from_world();
+        let truths: Vec<Isometry3<f64>> = (0..8)
+            .map(|k| {
+                camera_from_world
+                    * Isometry3::new(
+                        Vector3::new(0.004 * k as f64, 0.0, 0.0),
+                        Vector3::z() * (0.3 + 0.05 * k as f64),
+                    )
+            })
+            .collect();
+        let clouds: Vec<(u64, Vec<Point3<f64>>)> = truths
+            .iter()
+            .enumerate()
+            .map(|(k, t)| (k as u64, view(&model, t)))
+            .collect();
+        let track_of = |poses: Vec<Isometry3<f64>>| -> Vec<(u64, PoseEstimate)> {
+            poses
+                .into_iter()
+                .enumerate()
+                .map(|(k, p)| {
+                    (
+                        k as u64,
+                        PoseEstimate {
+                            camera_from_object: p,
+                            fitness: 1.0,
+                            inlier_rmse_m: 0.0,
+                            observed_points: clouds[k].1.len(),
+                        },
+                    )
+                })
+                .collect()
+        };
+        // A track on the quarter-turned copy of every pose: the block is seen where the copy
+        // has none.
+        let mut track = track_of(truths.iter().map(|t| t * quarter).collect());
+        assert!(tracker.resolve_near_turns(&clouds, &mut track).is_some());
+        for ((_, e), truth) in track.iter().zip(&truths) {
+            let error = pose_error(&model, &e.camera_from_object, truth).unwrap();
+            assert!(
+                error.translation_m < 1e-6 && error.rotation_rad < 1e-6,
+                "{error:?}"
+            );
+        }
+        // A right track is kept.
+        let mut right = track_of(truths.clone());
+        assert!(tracker.resolve_near_turns(&clouds, &mut right).is_none());
+        assert!(
+            right
+                .iter()
+                .zip(&truths)
+                .all(|((_, e), t)| e.camera_from_object == *t)
+        );
+    }
+
+    #[test]
+    fn a_held_object_is_predicted_to_move_with_the_hand() {
+        let model = based_box();
+        let mut tracker = ObjectTracker::new(model.clone(), TrackerParams::default()).unwrap();
+        let camera_from_world = camera_from_world();
+        let in_camera = |world: Isometry3<f64>| camera_from_world * world;
+        let box0 = in_camera(Isometry3::translation(0.0, 0.0, 0.0));
+        let hand0 = in_camera(Isometry3::new(
+            Vector3::new(0.0, 0.0, 0.08),
+            Vector3::x() * std::f64::consts::PI,
+        ));
+        tracker.set_holder(Some(&hand0));
+        let first = tracker
+            .track(&view(&model, &box0))
+            .unwrap()
+            .unwrap()
+            .camera_from_object;
+        // The hand lifts 3 cm and turns 0.2 rad about the vertical; the box goes with it.
+        let motion = Isometry3::new(Vector3::new(0.0, 0.01, 0.03), Vector3::z() * 0.2);
+        let moved = |pose: &Isometry3<f64>| in_camera(motion * camera_from_world.inverse() * pose);
+        let (hand1, box1) = (moved(&hand0), moved(&box0));
+        tracker.set_holder(Some(&hand1));
+        // The first estimate (the detection, a copy of the box under its symmetry) moved as
+        // the hand moved.
+        let predicted = tracker.predicted().unwrap();
+        let expected = moved(&first);
+        assert!(
+            (predicted.translation.vector - expected.translation.vector).norm() < 1e-9
+                && predicted.rotation.angle_to(&expected.rotation) < 1e-9,
+            "{predicted} vs {expected}"
+        );
+        let tracked = tracker.track(&view(&model, &box1)).unwrap().unwrap();
+        let error = pose_error(&model, &tracked.camera_from_object, &box1).unwrap();
+        assert!(
+            error.translation_m < 1e-3 && error.rotation_rad < 0.01,
+            "{error:?}"
+        );
+        // Let go (or a non-finite hand): constant velocity again, the last motion repeated.
+        let mut nan = hand1;
+        nan.translation.vector.x = f64::NAN;
+        tracker.set_holder(Some(&nan));
+        let coasting = tracker.predicted().unwrap();
+        assert!((coasting.translation.vector - box1.translation.vector).norm() > 0.02);
     }
 
     #[test]

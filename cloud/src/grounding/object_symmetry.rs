@@ -27,6 +27,9 @@ const CONTINUOUS_TEST_TURNS: [f64; 3] = [
 /// Discrete orders tried about each candidate axis, the highest first (12: the sim's cups of
 /// 12 wall panels, no cylinder to the continuous test, whose 30° turns are exact).
 const DISCRETE_ORDERS: [u32; 7] = [12, 8, 6, 5, 4, 3, 2];
+/// A near symmetry keeps all but at most this share of the surface samples within the
+/// symmetry test's tolerance (and more than 5 %, or it is a symmetry).
+const NEAR_SHARE: f64 = 0.25;
 /// Most rotations a discrete group may hold (the cube's full group has 24).
 const MAX_GROUP: usize = 60;
 
@@ -42,6 +45,12 @@ pub struct ObjectSymmetry {
     /// Further rotations about the centre that map the surface onto itself, the identity
     /// first: a box's half turns; for an axial shape, the flip that turns the axis over.
     pub discrete: Vec<UnitQuaternion<f64>>,
+    /// Near symmetries: turns (object frame, `object_from_object`) that map all but a small
+    /// part of the surface onto itself — a mug's 30° turns but for its handle, a square
+    /// board's quarter turns but for its hole. A view without that part cannot tell them
+    /// apart, so a track may settle on one (see `ObjectTracker::resolve_near_turns`). They
+    /// are not symmetries: no error is taken modulo them.
+    pub near_turns: Vec<Isometry3<f64>>,
 }
 
 /// A pose error modulo the object's symmetry.
@@ -62,6 +71,7 @@ impl ObjectSymmetry {
             spherical: false,
             axis_in_object: None,
             discrete: vec![UnitQuaternion::identity()],
+            near_turns: Vec::new(),
         }
     }
 
@@ -87,10 +97,10 @@ impl ObjectSymmetry {
         let tree = KdTree3::new(&cloud.points)?;
         let step = cloud.points.len().div_ceil(TEST_POINTS).max(1);
         let tests: Vec<Point3<f64>> = cloud.points.iter().step_by(step).copied().collect();
-        let is_symmetry = |rotation: &UnitQuaternion<f64>| {
-            let Some(axis) = rotation.axis() else {
-                return true;
-            };
+        // The sorted surface distances of the test samples turned by `rotation` about `centre`,
+        // and the tolerance of that turn.
+        let moved = |rotation: &UnitQuaternion<f64>, center: &Point3<f64>| {
+            let axis = rotation.axis()?;
             let radius_m = tests
                 .iter()
                 .map(|p| {
@@ -109,8 +119,11 @@ impl ObjectSymmetry {
                 })
                 .collect();
             distances.sort_by(f64::total_cmp);
-            let p95 = distances[((distances.len() - 1) as f64 * 0.95).round() as usize];
-            p95 <= tolerance_m
+            Some((distances, tolerance_m))
+        };
+        let quantile = |d: &[f64], q: f64| d[((d.len() - 1) as f64 * q).round() as usize];
+        let is_symmetry = |rotation: &UnitQuaternion<f64>| {
+            moved(rotation, &center).is_none_or(|(d, tolerance)| quantile(&d, 0.95) <= tolerance)
         };
         let axes = candidate_axes(&cloud.points, &center);
         let continuous: Vec<Unit<Vector3<f64>>> = axes
@@ -127,6 +140,7 @@ impl ObjectSymmetry {
             spherical: continuous.len() >= 2,
             axis_in_object: continuous.first().copied(),
             discrete: vec![UnitQuaternion::identity()],
+            near_turns: Vec::new(),
         };
         if symmetry.spherical {
             return Ok(symmetry);
@@ -155,6 +169,79 @@ impl ObjectSymmetry {
             }
         }
         symmetry.discrete = closure(&generators);
+        // The centre of the part of the surface a turn about `center` keeps, moved onto the
+        // plane through `center` across the axis (a mug's handle pulls the surface centroid
+        // off its body's axis, and a turn about that point moves the body): from every
+        // sample, which averages out the samples' randomness.
+        let kept_centre = |rotation: &UnitQuaternion<f64>, center: &Point3<f64>| {
+            let axis = rotation.axis()?.into_inner();
+            let tolerance_m = moved(rotation, center)?.1;
+            let (mut sum, mut count) = (Vector3::zeros(), 0usize);
+            for p in &cloud.points {
+                let q = center + rotation * (p - center);
+                let nn = tree.nearest(&q);
+                let plane = normals[nn.index].dot(&(q - cloud.points[nn.index])).abs();
+                if plane.min(nn.distance_sq.sqrt()) <= tolerance_m {
+                    sum += p.coords;
+                    count += 1;
+                }
+            }
+            let kept = Point3::from(sum / count.max(1) as f64);
+            (count > 0).then(|| kept - axis * axis.dot(&(kept - center)))
+        };
+        for axis in &axes {
+            for &n in &DISCRETE_ORDERS {
+                let step = 2.0 * std::f64::consts::PI / f64::from(n);
+                let first = UnitQuaternion::from_axis_angle(axis, step);
+                // The centre of the turn: the surface centroid or the bounding box's centre
+                // (a square board's, whatever its hole), each refined on the part the turn
+                // keeps; whichever moves the least of the surface.
+                let a = axis.into_inner();
+                let box_centre = cloud
+                    .bounds()
+                    .map(|(lo, hi)| nalgebra::center(&lo, &hi))
+                    .map(|b| b - a * a.dot(&(b - center)));
+                let off_share = |c: &Point3<f64>| {
+                    moved(&first, c).map_or(1.0, |(d, tolerance)| {
+                        d.iter().filter(|x| **x > tolerance).count() as f64 / d.len().max(1) as f64
+                    })
+                };
+                let mut starts = vec![center];
+                starts.extend(box_centre);
+                let c = starts
+                    .into_iter()
+                    .flat_map(|c0| {
+                        let c1 = kept_centre(&first, &c0).unwrap_or(c0);
+                        let c2 = kept_centre(&first, &c1).unwrap_or(c1);
+                        [c0, c2]
+                    })
+                    .map(|c| (off_share(&c), c))
+                    .min_by(|x, y| x.0.total_cmp(&y.0))
+                    .map_or(center, |(_, c)| c);
+                let near = |r: &UnitQuaternion<f64>| {
+                    moved(r, &c).is_some_and(|(d, tolerance)| {
+                        quantile(&d, 1.0 - NEAR_SHARE) <= tolerance
+                            && quantile(&d, 0.95) > tolerance
+                    })
+                };
+                if !near(&first) {
+                    continue;
+                }
+                for k in 1..n {
+                    let r = UnitQuaternion::from_axis_angle(axis, f64::from(k) * step);
+                    let turn = Isometry3::rotation_wrt_point(r, c);
+                    let known = symmetry.discrete.iter().any(|d| d.angle_to(&r) < 1e-3)
+                        || symmetry.near_turns.iter().any(|t| {
+                            t.rotation.angle_to(&turn.rotation) < 1e-3
+                                && (t.translation.vector - turn.translation.vector).norm() < 1e-4
+                        });
+                    if !known && near(&r) {
+                        symmetry.near_turns.push(turn);
+                    }
+                }
+                break;
+            }
+        }
         Ok(symmetry)
     }
 
@@ -473,6 +560,29 @@ mod tests {
         )]))
         .unwrap();
         assert_eq!(cap.discrete.len(), 8, "a square cap: D4 {cap:?}");
+    }
+
+    #[test]
+    fn a_capsule_lying_along_x_turns_about_its_axis_and_over() {
+        // The unseen fruit: a capsule of radius 2 cm and half-length 4 cm, its axis along x.
+        let capsule = model(vec![(
+            PieceShape::Capsule {
+                radius: 0.02,
+                half_length: 0.04,
+            },
+            Isometry3::rotation(Vector3::y() * std::f64::consts::FRAC_PI_2),
+        )]);
+        let s = ObjectSymmetry::of(&capsule).unwrap();
+        assert!(!s.spherical, "{s:?}");
+        assert!(s.axis_in_object.unwrap().x.abs() > 0.999, "{s:?}");
+        assert_eq!(s.discrete.len(), 2, "a capsule turns over: {s:?}");
+        assert!(s.center_in_object.coords.norm() < 1e-3, "{s:?}");
+        // A half turn about any axis across it is no error.
+        let pose = Isometry3::new(Vector3::new(0.1, 0.0, 0.6), Vector3::new(0.3, -0.2, 1.0));
+        let across = Unit::new_normalize(Vector3::new(0.0, -0.3, 0.95));
+        let turned = pose * UnitQuaternion::from_axis_angle(&across, std::f64::consts::PI);
+        let e = s.pose_error(&turned, &pose);
+        assert!(e.rotation_rad < 1e-6 && e.translation_m < 1e-6, "{e:?}");
     }
 
     #[test]

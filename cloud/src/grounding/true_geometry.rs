@@ -80,13 +80,13 @@ fn piece_points(shape: &PieceShape) -> Vec<Point3<f64>> {
     }
 }
 
-fn vec3(p: &Point3<f64>) -> Vec3 {
+pub(crate) fn vec3(p: &Point3<f64>) -> Vec3 {
     Vec3::new(p.x as f32, p.y as f32, p.z as f32)
 }
 
 /// The parry shape of a piece (MuJoCo's axes: a cylinder's and a capsule's along z) and the
 /// pose of parry's shape frame in the piece frame.
-fn parry_shape(shape: &PieceShape) -> Option<(SharedShape, Isometry3<f64>)> {
+pub(crate) fn parry_shape(shape: &PieceShape) -> Option<(SharedShape, Isometry3<f64>)> {
     let identity = Isometry3::identity();
     Some(match shape {
         PieceShape::Box { half_extents: h } => (
