@@ -800,10 +800,10 @@ impl ObjectTracker {
     /// model it would hide from the camera.
     fn view_score(
         &self,
-        points_in_camera: &[Point3<f64>],
+        sample: &[Point3<f64>],
+        view: Option<&ViewConsistency>,
         camera_from_object: &Isometry3<f64>,
     ) -> f64 {
-        let sample = strided(points_in_camera, VIEW_SAMPLE_POINTS);
         if sample.is_empty() {
             return 0.0;
         }
@@ -819,7 +819,7 @@ impl ObjectTracker {
                     <= r * r
             })
             .count();
-        let hidden = self.view_of(points_in_camera).map_or(0.0, |v| {
+        let hidden = view.map_or(0.0, |v| {
             v.violation(&self.model_down.points, camera_from_object)
         });
         inliers as f64 / sample.len() as f64 - hidden
@@ -847,13 +847,16 @@ impl ObjectTracker {
         let scored: Vec<(f64, Vec<f64>)> = track
             .iter()
             .filter_map(|(frame, e)| {
-                let view = views.get(frame)?;
+                let points = views.get(frame)?;
+                // The frame's sample and free-space bins, shared by every copy scored on it.
+                let sample = strided(points, VIEW_SAMPLE_POINTS);
+                let view = self.view_of(points);
                 let pose = e.camera_from_object;
                 Some((
-                    self.view_score(view, &pose),
+                    self.view_score(&sample, view.as_ref(), &pose),
                     turns
                         .iter()
-                        .map(|t| self.view_score(view, &(pose * t)))
+                        .map(|t| self.view_score(&sample, view.as_ref(), &(pose * t)))
                         .collect(),
                 ))
             })
