@@ -8,6 +8,7 @@ pub mod eval;
 pub mod fleet_bench;
 pub mod fleet_cli;
 pub mod ground_png;
+pub mod ground_rerun;
 pub mod inspect;
 pub mod learn;
 pub mod learn_bench;

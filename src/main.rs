@@ -91,6 +91,10 @@ enum Command {
         /// The keyframe the PNG shows: 0 is the first (keyframes every 3 s, at least 5).
         #[arg(long, value_name = "N", default_value_t = 0, requires = "png")]
         keyframe: usize,
+        /// Also write a rerun recording of the grounding (frames, camera, tracks with their
+        /// models, paths, segments) to this .rrd file; in builds with `--features rerun`.
+        #[arg(long, value_name = "FILE")]
+        rerun: Option<PathBuf>,
         /// Smooth the object tracks (factor graph with a motion prior) after ICP tracking.
         #[arg(long)]
         smooth: bool,
@@ -478,9 +482,13 @@ fn run(cli: Cli) -> Result<ExitCode> {
             eval,
             png,
             keyframe,
+            rerun,
             smooth,
             channels,
         } => {
+            if rerun.is_some() {
+                fmimic::ground_rerun::check_available()?;
+            }
             let mut params = fmimic_cloud::grounding::GroundingParams::default();
             if let Some(spec) = &channels {
                 params.channels = fmimic_cloud::ingest::ChannelMap::load(spec)?;
@@ -512,6 +520,9 @@ fn run(cli: Cli) -> Result<ExitCode> {
                     &params.channels,
                     file,
                 )?;
+            }
+            if let Some(file) = &rerun {
+                fmimic::ground_rerun::write(&demo, &grounded, &params.channels, file)?;
             }
             if eval {
                 let metadata = fmimic_cloud::grounding::demo_metadata(&demo)?;

@@ -1,7 +1,8 @@
 //! Human-object interaction grounding (paper section of the same name), one file per step.
 //! So far: video parsing (contact markers t_b / t_e and segments) and interaction estimation —
 //! the gripper pose track (from hand keypoints or a gripper channel) and object pose tracks
-//! against object models from the recording.
+//! against object models from the recording. With the `rerun` feature, a rerun recording of a
+//! grounded demo (`rerun_recording`).
 
 pub mod banded_cholesky;
 pub mod evaluation;
@@ -11,6 +12,8 @@ pub mod object_model;
 pub mod object_pose_tracking;
 pub mod object_symmetry;
 pub mod pose_smoothing;
+#[cfg(feature = "rerun")]
+pub mod rerun_recording;
 pub mod se3;
 pub mod subtask_recognition;
 pub mod task_recognition;
@@ -34,6 +37,8 @@ pub use object_symmetry::{ObjectSymmetry, SymmetricPoseError};
 pub use pose_smoothing::{
     PoseMeasurement, SmoothedTrack, SmoothingError, SmoothingParams, smooth_track,
 };
+#[cfg(feature = "rerun")]
+pub use rerun_recording::{RerunParams, RerunRecordingError, RerunSummary, write_rerun_recording};
 pub use subtask_recognition::{SubtaskLabel, recognize_subtasks, subtask_request};
 pub use track_drawing::{
     Background, TrackDrawing, TrackDrawingError, draw_tracks, draw_tracks_with_channels,
