@@ -171,3 +171,42 @@ fn task_recognition_finds_the_lid_on_the_saucepan() {
     assert_eq!(with_task.task_text.as_deref(), Some("lift the lid"));
     std::fs::remove_file(&path).ok();
 }
+
+#[test]
+fn a_sweeps_strokes_begin_when_the_hidden_bristles_reach_the_crumbs() {
+    // The bristles under the brush head face away from the camera: the visible brush comes
+    // within ε of a crumb 6 frames (10 Hz) after the true shapes do. The tracked brush's model
+    // completes the contact (`ground`'s contact completion).
+    let path = record("sweep_table", 0, 10.0);
+    let (demo, timings) = ground(
+        &path,
+        None,
+        &GroundingParams::default(),
+        &OfflineReasoner::default(),
+    )
+    .unwrap();
+    let metadata = fmimic_cloud::grounding::demo_metadata(&path).unwrap();
+    let hand =
+        fmimic_cloud::grounding::demonstrator_entity(&metadata, &GroundingParams::default().video)
+            .unwrap();
+    let e = fmimic_cloud::grounding::evaluate(
+        &path,
+        &demo,
+        timings,
+        &hand,
+        &fmimic_cloud::ingest::ChannelMap::default(),
+    )
+    .unwrap();
+    std::fs::remove_file(&path).ok();
+    assert!(
+        e.segments.labels_correct && e.segments.expected_count == 3,
+        "{:?}",
+        e.segments
+    );
+    // The target: every boundary within ±3 frames of the true contact events.
+    assert!(
+        e.segments.boundary_error_frames_max <= 3,
+        "{:?}",
+        e.segments
+    );
+}

@@ -1,7 +1,9 @@
 //! Exports the raw ICP object tracks of sim demos, and our smoothing of them, for the GTSAM
 //! comparison (`infra/bench/reference_smoothing.py`).
 //!
-//! `cargo run --release -p fmimic-cloud --example smoothing_reference -- OUT.json DEMO.mcap…`
+//! `cargo run --release -p fmimic-cloud --example smoothing_reference -- [--max-iterations N]
+//! [--objects a,b] OUT.json DEMO.mcap…`: `--max-iterations` overrides the smoother's cap (both
+//! solvers get the same one through the JSON's `params`), `--objects` keeps the named objects.
 
 use std::time::Instant;
 
@@ -19,17 +21,34 @@ fn pose_json(frame: u64, p: &Isometry3<f64>) -> Value {
 }
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let args: Vec<String> = std::env::args().skip(1).collect();
+    let usage =
+        "usage: smoothing_reference [--max-iterations N] [--objects a,b] OUT.json DEMO.mcap…";
+    let mut params = SmoothingParams::default();
+    let mut only: Option<Vec<String>> = None;
+    let mut args: Vec<String> = std::env::args().skip(1).collect();
+    while let Some(flag) = args.first().filter(|a| a.starts_with("--")).cloned() {
+        let value = args.get(1).cloned().ok_or(usage)?;
+        match flag.as_str() {
+            "--max-iterations" => params.max_iterations = value.parse()?,
+            "--objects" => only = Some(value.split(',').map(str::to_owned).collect()),
+            _ => return Err(format!("unknown option {flag}; {usage}").into()),
+        }
+        args.drain(..2);
+    }
     let [out, demos @ ..] = args.as_slice() else {
-        return Err("usage: smoothing_reference OUT.json DEMO.mcap…".into());
+        return Err(usage.into());
     };
-    let params = SmoothingParams::default();
     let mut chains = Vec::new();
     for demo in demos {
         let path = std::path::Path::new(demo);
         let metadata = read_demo_metadata(path)?;
         let period = 1.0 / metadata.fps.unwrap_or(30.0);
-        for object in metadata.objects.iter().filter(|o| o.joint == "free") {
+        let kept = |name: &str| only.as_ref().is_none_or(|o| o.iter().any(|n| n == name));
+        for object in metadata
+            .objects
+            .iter()
+            .filter(|o| o.joint == "free" && kept(&o.name))
+        {
             let model = ObjectModel::from_description(object)?;
             let mut tracker = ObjectTracker::new(model, TrackerParams::default())?;
             let mut clouds = Vec::new();

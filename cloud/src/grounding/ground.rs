@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use fmimic_shared::geometry::{
-    BackProjectionOptions, GeometryError, InstanceMask, back_project_depth,
+    BackProjectionOptions, GeometryError, InstanceMask, KdTree3, back_project_depth,
 };
 use fmimic_shared::model::{ContentHash, EntityTrack, GroundedDemo, Phase, Segment, TimedPose};
 use fmimic_shared::reasoner::Reasoner;
@@ -22,10 +22,11 @@ use super::interaction_estimation::{HandPoseError, gripper_in_camera};
 use super::object_model::ObjectModel;
 use super::object_pose_tracking::{ObjectTracker, PoseEstimate, TrackerParams};
 use super::pose_smoothing::{PoseMeasurement, SmoothingError, SmoothingParams, smooth_track};
-use super::subtask_recognition::recognize_subtasks;
+use super::subtask_recognition::{SubtaskLabel, recognize_subtasks};
 use super::task_recognition::recognize_task;
 use super::video_parsing::{
-    VideoParser, VideoParsingError, VideoParsingParams, fixed_objects, without_joint_contacts,
+    VideoParser, VideoParsingError, VideoParsingParams, earlier_begin, fixed_objects,
+    model_cloud_distance, without_joint_contacts,
 };
 use crate::ingest::{
     ChannelMap, DemoMetadata, FrameReader, IngestError, ObjectDescription, read_demo_metadata,
@@ -155,6 +156,79 @@ pub fn demo_metadata(path: &Path) -> Result<DemoMetadata, GroundingError> {
     Ok(read_demo_metadata(path)?)
 }
 
+/// One object's observed points: (frame, points in the camera frame) per tracked frame.
+type FrameClouds = Vec<(u64, Vec<Point3<f64>>)>;
+
+/// An object tracked by interaction estimation.
+struct TrackedObject {
+    /// Its index among the recording's candidate objects.
+    candidate: usize,
+    /// The k-d tree of its model's surface sample, in the object frame.
+    model_tree: KdTree3,
+    /// ξ_O: its pose per frame where it was found.
+    track: Vec<(u64, PoseEstimate)>,
+}
+
+/// Contact begins of held objects completed by their models. Video parsing's `dist()` sees only
+/// the visible surfaces: a held tool's working side (a brush's bristles under its head) faces
+/// away from the camera and reaches an object before anything seen of the tool does, so the ε
+/// marker comes late (6 frames for a sweep's strokes at 10 Hz). Once the tool is tracked its
+/// registered model stands for the whole tool: each manipulation segment whose master or slave
+/// is held (in a grasp segment of it) at t_b begins instead at the first frame of the run of
+/// frames before t_b in which the tool is still held and its posed model is within ε of the
+/// cloud of the other entity or of an object the segment gathers (video parsing's marker
+/// equation on the completed cloud). The begin never moves before the end of the segment before
+/// it, and only moves earlier: the model contains every visible point of the tool.
+fn complete_contact_begins(
+    labels: &mut [SubtaskLabel],
+    candidates: &[&ObjectDescription],
+    clouds: &[FrameClouds],
+    tracks: &[TrackedObject],
+    epsilon_m: f64,
+    held_in: impl Fn(&str, u64) -> bool,
+) {
+    let index_of = |name: &str| candidates.iter().position(|o| o.name == name);
+    let cloud_at = |i: usize, frame: u64| {
+        clouds[i]
+            .binary_search_by_key(&frame, |(f, _)| *f)
+            .ok()
+            .map(|k| clouds[i][k].1.as_slice())
+    };
+    let ends: Vec<u64> = labels.iter().map(|l| l.end_frame).collect();
+    for label in labels.iter_mut().filter(|l| l.phase == Phase::Manipulation) {
+        let t_b = label.begin_frame;
+        let Some((tool, other)) = [(&label.master, &label.slave), (&label.slave, &label.master)]
+            .into_iter()
+            .find(|(tool, _)| held_in(tool, t_b))
+        else {
+            continue;
+        };
+        let Some(TrackedObject {
+            model_tree, track, ..
+        }) = index_of(tool).and_then(|i| tracks.iter().find(|t| t.candidate == i))
+        else {
+            continue;
+        };
+        let partners: Vec<usize> = std::iter::once(other)
+            .chain(&label.gathered)
+            .filter_map(|name| index_of(name))
+            .collect();
+        let floor = ends.iter().filter(|&&e| e < t_b).max().map_or(0, |e| e + 1);
+        label.begin_frame = earlier_begin(t_b, floor, |frame| {
+            let Ok(k) = track.binary_search_by_key(&frame, |(f, _)| *f) else {
+                return false;
+            };
+            let pose = &track[k].1.camera_from_object;
+            held_in(tool, frame)
+                && partners.iter().any(|&p| {
+                    cloud_at(p, frame).is_some_and(|points| {
+                        model_cloud_distance(model_tree, pose, points) < epsilon_m
+                    })
+                })
+        });
+    }
+}
+
 /// Grounds one recording. `task_text` overrides the recording's own instruction.
 pub fn ground(
     path: &Path,
@@ -205,7 +279,7 @@ pub fn ground(
         .filter(|o| !not_objects.contains(&o.name))
         .collect();
     let stride = params.tracking_stride.max(1);
-    let mut clouds: Vec<Vec<(u64, Vec<Point3<f64>>)>> = vec![Vec::new(); candidates.len()];
+    let mut clouds: Vec<FrameClouds> = vec![Vec::new(); candidates.len()];
     let mut frame_times: BTreeMap<u64, f64> = BTreeMap::new();
     let mut gripper_track: BTreeMap<u64, TimedPose> = BTreeMap::new();
     let mut world_from_camera: Option<Isometry3<f64>> = None;
@@ -274,7 +348,7 @@ pub fn ground(
 
     // Subtask recognition: phase, master, slave, text per segment.
     let t = Instant::now();
-    let labels = recognize_subtasks(
+    let mut labels = recognize_subtasks(
         &intervals,
         &hand,
         task_text.as_deref(),
@@ -315,14 +389,17 @@ pub fn ground(
     // closing on it and opening (a manipulation segment of a held object may outlast the hold:
     // a peg left in its hole stays in contact with the board). The hand's motion predicts it
     // there.
+    let holds: Vec<(String, u64, u64)> = labels
+        .iter()
+        .filter(|l| l.phase == Phase::Grasp)
+        .map(|l| (l.master.clone(), l.begin_frame, l.end_frame))
+        .collect();
     let held_in = |name: &str, frame: u64| {
-        labels.iter().any(|l| {
-            l.phase == Phase::Grasp
-                && l.master == name
-                && (l.begin_frame..=l.end_frame).contains(&frame)
-        })
+        holds
+            .iter()
+            .any(|(held, begin, end)| held == name && (*begin..=*end).contains(&frame))
     };
-    let raw_tracks: Vec<(usize, Vec<(u64, PoseEstimate)>)> = involved
+    let raw_tracks: Vec<TrackedObject> = involved
         .par_iter()
         .map(|&i| {
             let model = ObjectModel::from_description(candidates[i]).map_err(geometry(0))?;
@@ -343,9 +420,23 @@ pub fn ground(
                 }
             }
             tracker.resolve_near_turns(&clouds[i], &mut track);
-            Ok((i, track))
+            let model_tree =
+                KdTree3::new(&tracker.model().points_in_object.points).map_err(geometry(0))?;
+            Ok(TrackedObject {
+                candidate: i,
+                model_tree,
+                track,
+            })
         })
         .collect::<Result<_, GroundingError>>()?;
+    complete_contact_begins(
+        &mut labels,
+        &candidates,
+        &clouds,
+        &raw_tracks,
+        params.video.epsilon_m,
+        held_in,
+    );
     let interaction_estimation = object_points + t.elapsed().as_secs_f64();
 
     // Smoothing of each ξ_O (factor graph with a motion prior), then the poses of the frames
@@ -353,7 +444,12 @@ pub fn ground(
     let t = Instant::now();
     let frame_period_s = 1.0 / metadata.fps.filter(|f| *f > 0.0).unwrap_or(30.0);
     let mut object_tracks: BTreeMap<String, BTreeMap<u64, TimedPose>> = BTreeMap::new();
-    for (i, track) in &raw_tracks {
+    for TrackedObject {
+        candidate: i,
+        track,
+        ..
+    } in &raw_tracks
+    {
         let attempted: std::collections::BTreeSet<u64> =
             clouds[*i].iter().map(|(f, _)| *f).collect();
         let found: std::collections::BTreeSet<u64> = track.iter().map(|(f, _)| *f).collect();

@@ -59,6 +59,12 @@
 //! acting towards a target), and the small objects become no subtasks of their own. These
 //! intervals pass the γ filter like the others.
 //!
+//! **Completed contacts.** A held tool's working side may face away from the camera (a brush's
+//! bristles), so its visible cloud reaches an object later than the tool does. Once interaction
+//! estimation has tracked the tool, the pipeline moves the begin of each of its manipulation
+//! segments back over the frames in which the tool's posed model ([`model_cloud_distance`]) is
+//! already within ε ([`earlier_begin`]; `ground.rs`, `complete_contact_begins`).
+//!
 //! Pairs: the hand against every object, and every two objects. The table and the background
 //! are ignored by default (everything rests on the table). Object–object contact present from
 //! the first frame is scene layout, not an interaction (objects resting on or in each other,
@@ -73,7 +79,7 @@ use fmimic_shared::geometry::{
     BackProjectionOptions, GeometryError, InstanceMask, KdTree3, PointCloud, back_project_depth,
     voxel_downsample,
 };
-use nalgebra::Point3;
+use nalgebra::{Isometry3, Point3};
 use thiserror::Error;
 
 use crate::ingest::{ChannelMap, Frame, FrameReader, IngestError};
@@ -425,6 +431,33 @@ struct Pair {
     b: usize,
     involves_hand: bool,
     distances_m: Vec<f64>,
+}
+
+/// `dist()` of a registered object model and a cloud: the model's surface sample in a k-d tree
+/// of the object frame (`model_tree`), queried with the cloud brought into that frame by the
+/// object's pose. `+∞` when the cloud is empty.
+pub fn model_cloud_distance(
+    model_tree: &KdTree3,
+    camera_from_object: &Isometry3<f64>,
+    points_in_camera: &[Point3<f64>],
+) -> f64 {
+    let object_from_camera = camera_from_object.inverse();
+    points_in_camera
+        .iter()
+        .map(|p| model_tree.nearest(&(object_from_camera * p)).distance_sq)
+        .fold(f64::INFINITY, f64::min)
+        .sqrt()
+}
+
+/// A contact's begin t_b moved back over the frames just before it in which `in_contact` holds,
+/// down to `floor` at the earliest (both frame indices): the first frame of the run of contact
+/// frames that ends at t_b.
+pub fn earlier_begin(begin: u64, floor: u64, mut in_contact: impl FnMut(u64) -> bool) -> u64 {
+    let mut t_b = begin;
+    while t_b > floor && in_contact(t_b - 1) {
+        t_b -= 1;
+    }
+    t_b
 }
 
 /// What video parsing takes from one frame ([`VideoParser::push_measurement`]).
@@ -1111,6 +1144,42 @@ mod tests {
         assert_relative_eq!(cloud_distance(Some(&tree), &b), 0.3, epsilon = 1e-12);
         assert_eq!(cloud_distance(None, &b), f64::INFINITY);
         assert_eq!(cloud_distance(Some(&tree), &[]), f64::INFINITY);
+    }
+
+    #[test]
+    fn model_cloud_distance_poses_the_model() {
+        // A model point at the object origin; the object 1 m along camera x, turned a quarter
+        // about z: a camera point at (1, 0.3, 0) is 0.3 m from it.
+        let tree = KdTree3::new(&[Point3::origin(), Point3::new(0.0, 2.0, 0.0)]).unwrap();
+        let pose = Isometry3::new(
+            nalgebra::Vector3::x(),
+            nalgebra::Vector3::z() * std::f64::consts::FRAC_PI_2,
+        );
+        let cloud = [Point3::new(1.0, 0.3, 0.0), Point3::new(9.0, 0.0, 0.0)];
+        assert_relative_eq!(
+            model_cloud_distance(&tree, &pose, &cloud),
+            0.3,
+            epsilon = 1e-12
+        );
+        // The model's second point lies at camera (-1, 0, 0).
+        assert_relative_eq!(
+            model_cloud_distance(&tree, &pose, &[Point3::new(-1.0, 0.0, 0.1)]),
+            0.1,
+            epsilon = 1e-12
+        );
+        assert_eq!(model_cloud_distance(&tree, &pose, &[]), f64::INFINITY);
+    }
+
+    #[test]
+    fn a_begin_moves_back_over_the_contact_frames_before_it() {
+        let contact = [false, true, false, true, true, true, false];
+        let near = |f: u64| contact[f as usize];
+        assert_eq!(earlier_begin(6, 0, near), 3);
+        assert_eq!(earlier_begin(5, 0, near), 3);
+        // Not before the floor, and not over a frame apart.
+        assert_eq!(earlier_begin(6, 4, near), 4);
+        assert_eq!(earlier_begin(3, 0, near), 3);
+        assert_eq!(earlier_begin(0, 0, |_| true), 0);
     }
 
     #[test]
