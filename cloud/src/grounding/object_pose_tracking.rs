@@ -831,7 +831,8 @@ impl ObjectTracker {
     /// foreshortened) cannot decide it. Every copy of the whole track (each pose turned by the
     /// same near turn: the object is rigid) is scored on every tracked view, and a copy that
     /// explains the views better by [`NEAR_TURN_MARGIN`] on average, and in more frames than
-    /// not, replaces the track. `clouds` are the observed points per frame, as tracked.
+    /// not, replaces the track, each turned pose refined by ICP on its view. `clouds` are the
+    /// observed points per frame, as tracked.
     /// Returns the turn applied, if any.
     pub fn resolve_near_turns(
         &self,
@@ -884,9 +885,26 @@ impl ObjectTracker {
         if advantage < NEAR_TURN_MARGIN || wins <= losses {
             return None;
         }
+        // Each turned pose is a start, refined on its own view: the turn's centre is only as
+        // good as the near-symmetry test's tolerance (2.5 % of the object's radius), and the
+        // track fitted the other copy. A door turned back about a centre 2 mm off its panel's
+        // sat 3.9 mm low for the whole track.
         let turn = turns[best];
-        for (_, e) in track.iter_mut() {
-            e.camera_from_object = renormalized(&(e.camera_from_object * turn));
+        let d = self.params.tracking_distance_m;
+        for (frame, e) in track.iter_mut() {
+            let turned = renormalized(&(e.camera_from_object * turn));
+            let refined = views.get(frame).and_then(|points| {
+                self.follow(points, &turned, &[3.0 * d, d], self.params.tracking_points)
+                    .ok()
+                    .flatten()
+            });
+            *e = match refined {
+                Some(r) if r.fitness >= e.fitness.min(self.params.min_tracking_fitness) => r,
+                _ => PoseEstimate {
+                    camera_from_object: turned,
+                    ..*e
+                },
+            };
         }
         Some(turn)
     }
@@ -1150,10 +1168,25 @@ mod tests {
         // has none.
         let mut track = track_of(truths.iter().map(|t| t * quarter).collect());
         assert!(tracker.resolve_near_turns(&clouds, &mut track).is_some());
+        // Turned back, then refined on each view (ICP against the model's samples: within a
+        // tenth of a millimetre of the truth).
         for ((_, e), truth) in track.iter().zip(&truths) {
             let error = pose_error(&model, &e.camera_from_object, truth).unwrap();
             assert!(
-                error.translation_m < 1e-6 && error.rotation_rad < 1e-6,
+                error.translation_m < 2e-4 && error.rotation_rad < 2e-3,
+                "{error:?}"
+            );
+        }
+        // A track whose turn back lands 3 mm off in the slab's plane (a turn's centre is only as
+        // good as the symmetry test's tolerance) is refined onto the views.
+        let slide = Isometry3::translation(0.003, -0.002, 0.0);
+        let inverse = quarter.inverse();
+        let mut off = track_of(truths.iter().map(|t| t * slide * inverse).collect());
+        assert!(tracker.resolve_near_turns(&clouds, &mut off).is_some());
+        for ((_, e), truth) in off.iter().zip(&truths) {
+            let error = pose_error(&model, &e.camera_from_object, truth).unwrap();
+            assert!(
+                error.translation_m < 5e-4 && error.rotation_rad < 5e-3,
                 "{error:?}"
             );
         }
