@@ -28,6 +28,27 @@ fn record(task: &str, seed: u64, fps: f64) -> std::path::PathBuf {
     path
 }
 
+/// Scores a grounded demo against its recording's ground truth (`fmimic ground --eval`).
+fn evaluated(
+    path: &std::path::Path,
+    demo: &GroundedDemo,
+    timings: fmimic_cloud::grounding::GroundingTimings,
+) -> fmimic_cloud::grounding::GroundingEvaluation {
+    let metadata = fmimic_cloud::grounding::demo_metadata(path).unwrap();
+    let hand =
+        fmimic_cloud::grounding::demonstrator_entity(&metadata, &GroundingParams::default().video)
+            .unwrap();
+    assert_eq!(hand, "gripper");
+    fmimic_cloud::grounding::evaluate(
+        path,
+        demo,
+        timings,
+        &hand,
+        &fmimic_cloud::ingest::ChannelMap::default(),
+    )
+    .unwrap()
+}
+
 #[test]
 fn grounds_a_pick_and_place_demo() {
     let path = record("put_fruit_on_plate", 3, 10.0);
@@ -76,19 +97,7 @@ fn grounds_a_pick_and_place_demo() {
     assert_eq!(back.segments.len(), 2);
 
     // Scored against the recording's ground truth.
-    let metadata = fmimic_cloud::grounding::demo_metadata(&path).unwrap();
-    let hand =
-        fmimic_cloud::grounding::demonstrator_entity(&metadata, &GroundingParams::default().video)
-            .unwrap();
-    assert_eq!(hand, "gripper");
-    let e = fmimic_cloud::grounding::evaluate(
-        &path,
-        &demo,
-        timings,
-        &hand,
-        &fmimic_cloud::ingest::ChannelMap::default(),
-    )
-    .unwrap();
+    let e = evaluated(&path, &demo, timings);
     assert!(
         e.segments.labels_correct && e.segments.expected_count == 2,
         "{:?}",
@@ -185,18 +194,7 @@ fn a_sweeps_strokes_begin_when_the_hidden_bristles_reach_the_crumbs() {
         &OfflineReasoner::default(),
     )
     .unwrap();
-    let metadata = fmimic_cloud::grounding::demo_metadata(&path).unwrap();
-    let hand =
-        fmimic_cloud::grounding::demonstrator_entity(&metadata, &GroundingParams::default().video)
-            .unwrap();
-    let e = fmimic_cloud::grounding::evaluate(
-        &path,
-        &demo,
-        timings,
-        &hand,
-        &fmimic_cloud::ingest::ChannelMap::default(),
-    )
-    .unwrap();
+    let e = evaluated(&path, &demo, timings);
     std::fs::remove_file(&path).ok();
     assert!(
         e.segments.labels_correct && e.segments.expected_count == 3,
