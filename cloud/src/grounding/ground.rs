@@ -62,7 +62,8 @@ impl Default for GroundingParams {
 #[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
 pub struct GroundingTimings {
     pub task_recognition: f64,
-    /// Decoding the recording's frames (one pass, shared by the steps below).
+    /// Waiting for the recording's frames (one pass, shared by the steps below), decoded on a
+    /// thread of their own while the steps work.
     pub frame_reading: f64,
     pub video_parsing: f64,
     pub subtask_recognition: f64,
@@ -155,6 +156,10 @@ fn strided(points: Vec<Point3<f64>>, max: usize) -> Vec<Point3<f64>> {
 pub fn demo_metadata(path: &Path) -> Result<DemoMetadata, GroundingError> {
     Ok(read_demo_metadata(path)?)
 }
+
+/// Decoded frames waiting for video parsing and back-projection at most (a 640×480 frame's
+/// depth and mask are about 1.5 MB).
+const FRAMES_IN_FLIGHT: usize = 4;
 
 /// One object's observed points: (frame, points in the camera frame) per tracked frame.
 type FrameClouds = Vec<(u64, Vec<Point3<f64>>)>;
@@ -287,61 +292,82 @@ pub fn ground(
     let mut up_in_camera: BTreeMap<u64, Vector3<f64>> = BTreeMap::new();
     let mut frames = 0u64;
     let (mut video_parsing, mut object_points) = (0.0, 0.0);
-    let pass = Instant::now();
+    let mut frame_reading = 0.0;
     let last_frame = metadata.frames.map(|n| n.saturating_sub(1));
-    for frame in FrameReader::open(path, params.channels.clone(), false)?.without_color() {
-        let frame = frame?;
-        frames += 1;
-        let t = Instant::now();
-        parser.push(&frame)?;
-        video_parsing += t.elapsed().as_secs_f64();
-        let t_s = frame.log_time_ns as f64 * 1e-9;
-        frame_times.insert(frame.index, t_s);
-        if frame.index == 0 {
-            world_from_camera = frame.world_from_camera;
-        }
-        if let Some(pose) = &frame.world_from_camera {
-            up_in_camera.insert(frame.index, pose.rotation.inverse() * Vector3::z());
-        }
-        let gripper = gripper_in_camera(&frame).map_err(|source| GroundingError::HandPose {
-            path: path.to_owned(),
-            frame: frame.index,
-            source,
-        })?;
-        if let Some((pose, _)) = gripper {
-            gripper_track.insert(frame.index, TimedPose { t_s, pose });
-        }
-        if frame.index % stride != 0 && Some(frame.index) != last_frame {
-            continue;
-        }
-        let t = Instant::now();
-        let pixel_stride = params.video.pixel_stride(frame.intrinsics.width);
-        for (object, cloud) in candidates.iter().zip(&mut clouds) {
-            let Some(labels) = frame.mask.as_deref() else {
-                return Err(metadata_error(format!(
-                    "frame {} has no instance mask",
-                    frame.index
-                )));
+    // Frames are decoded on a thread of their own, at most FRAMES_IN_FLIGHT ahead of the steps
+    // that use them (decoding is a third of the pass; the two overlap on two cores). The first
+    // error stops both: the receiver goes, and the reader's next send fails.
+    let reader = FrameReader::open(path, params.channels.clone(), false)?.without_color();
+    std::thread::scope(|scope| -> Result<(), GroundingError> {
+        let (sender, receiver) = std::sync::mpsc::sync_channel(FRAMES_IN_FLIGHT);
+        scope.spawn(move || {
+            for frame in reader {
+                let failed = frame.is_err();
+                if sender.send(frame).is_err() || failed {
+                    break;
+                }
+            }
+        });
+        loop {
+            let t = Instant::now();
+            let Ok(frame) = receiver.recv() else {
+                break;
             };
-            let options = BackProjectionOptions {
-                stride: pixel_stride,
-                mask: Some(InstanceMask {
-                    labels,
-                    label: object.mask_id,
-                }),
-            };
-            let points = back_project_depth(&frame.intrinsics, frame.depth.as_image(), &options)
-                .map_err(|source| GroundingError::Geometry {
-                    path: path.to_owned(),
-                    frame: frame.index,
-                    source,
-                })?
-                .points_in_camera;
-            cloud.push((frame.index, strided(points, params.tracker.max_icp_points)));
+            frame_reading += t.elapsed().as_secs_f64();
+            let frame = frame?;
+            frames += 1;
+            let t = Instant::now();
+            parser.push(&frame)?;
+            video_parsing += t.elapsed().as_secs_f64();
+            let t_s = frame.log_time_ns as f64 * 1e-9;
+            frame_times.insert(frame.index, t_s);
+            if frame.index == 0 {
+                world_from_camera = frame.world_from_camera;
+            }
+            if let Some(pose) = &frame.world_from_camera {
+                up_in_camera.insert(frame.index, pose.rotation.inverse() * Vector3::z());
+            }
+            let gripper = gripper_in_camera(&frame).map_err(|source| GroundingError::HandPose {
+                path: path.to_owned(),
+                frame: frame.index,
+                source,
+            })?;
+            if let Some((pose, _)) = gripper {
+                gripper_track.insert(frame.index, TimedPose { t_s, pose });
+            }
+            if frame.index % stride != 0 && Some(frame.index) != last_frame {
+                continue;
+            }
+            let t = Instant::now();
+            let pixel_stride = params.video.pixel_stride(frame.intrinsics.width);
+            for (object, cloud) in candidates.iter().zip(&mut clouds) {
+                let Some(labels) = frame.mask.as_deref() else {
+                    return Err(metadata_error(format!(
+                        "frame {} has no instance mask",
+                        frame.index
+                    )));
+                };
+                let options = BackProjectionOptions {
+                    stride: pixel_stride,
+                    mask: Some(InstanceMask {
+                        labels,
+                        label: object.mask_id,
+                    }),
+                };
+                let points =
+                    back_project_depth(&frame.intrinsics, frame.depth.as_image(), &options)
+                        .map_err(|source| GroundingError::Geometry {
+                            path: path.to_owned(),
+                            frame: frame.index,
+                            source,
+                        })?
+                        .points_in_camera;
+                cloud.push((frame.index, strided(points, params.tracker.max_icp_points)));
+            }
+            object_points += t.elapsed().as_secs_f64();
         }
-        object_points += t.elapsed().as_secs_f64();
-    }
-    let frame_reading = pass.elapsed().as_secs_f64() - video_parsing - object_points;
+        Ok(())
+    })?;
     let t = Instant::now();
     let intervals = without_joint_contacts(parser.finish()?, &metadata.objects);
     video_parsing += t.elapsed().as_secs_f64();
@@ -404,6 +430,7 @@ pub fn ground(
         .map(|&i| {
             let model = ObjectModel::from_description(candidates[i]).map_err(geometry(0))?;
             let mut tracker = ObjectTracker::new(model, params.tracker).map_err(geometry(0))?;
+            tracker.set_free_body(candidates[i].joint == "free");
             let mut track = Vec::with_capacity(clouds[i].len());
             for (frame, points) in &clouds[i] {
                 if let Some(up) = up_in_camera.get(frame) {

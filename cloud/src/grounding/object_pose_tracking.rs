@@ -135,6 +135,9 @@ pub struct ObjectTracker {
     holder: Option<Isometry3<f64>>,
     /// … and in the frame of `last`.
     last_holder: Option<Isometry3<f64>>,
+    /// The object is a free body, moved only by what holds it ([`Self::set_free_body`]): while
+    /// it is held, no fresh detection replaces the hand's prediction.
+    free_body: bool,
 }
 
 /// A fine-stage-only track is kept from this fitness up (else coarse to fine).
@@ -180,6 +183,7 @@ impl ObjectTracker {
             up_in_camera: None,
             holder: None,
             last_holder: None,
+            free_body: false,
             model,
             target,
             params,
@@ -222,6 +226,14 @@ impl ObjectTracker {
     /// a block half hidden by the fingers shows one face, which cannot see a slide across it;
     /// ICP corrects what the view constrains and keeps the hand's motion for the rest. A
     /// non-finite pose counts as none.
+    /// Whether the object is a free body (no joint: a cup, a block, a tool), which moves only
+    /// with the hand while held. A jointed part the fingers close on (a button cap pressed, a
+    /// door's handle) moves as its joint lets it, and a view that fails the tracking gate there
+    /// may still be re-detected. False until set.
+    pub fn set_free_body(&mut self, free: bool) {
+        self.free_body = free;
+    }
+
     pub fn set_holder(&mut self, camera_from_holder: Option<&Isometry3<f64>>) {
         self.holder = camera_from_holder
             .filter(|h| {
@@ -770,6 +782,20 @@ impl ObjectTracker {
             (Some(p), Some(r)) => Some(if score(&r) > score(&p) { r } else { p }),
             (p, r) => p.or(r),
         };
+        // A held free body moves with the hand: a view that fails the gate while the hold lasts
+        // (the fingers or an occluder hide much of it, noise on what is left) does not make it
+        // jump to a fresh detection — a half-hidden cup in 5 mm noise was re-detected turned
+        // over, 9 cm off, in the middle of its lift. The best ICP result from the hand's
+        // prediction stands; a frame where ICP lost it is left out.
+        if self.free_body && self.holder.is_some() && self.last_holder.is_some() {
+            if let Some(e) = weak {
+                self.stats.recovered += 1;
+                self.previous = None;
+                self.last = Some(e);
+                self.last_holder = self.holder;
+            }
+            return Ok(weak);
+        }
         let weak = weak.map(|w| (w, score(&w)));
         let estimate = match (weak, lost_as_none(self.initialize(points_in_camera))?) {
             (Some((t, t_score)), Some(i)) => Some(if self.score(view.as_ref(), &i) > t_score {
@@ -1244,6 +1270,45 @@ mod tests {
         tracker.set_holder(Some(&nan));
         let coasting = tracker.predicted().unwrap();
         assert!((coasting.translation.vector - box1.translation.vector).norm() > 0.02);
+    }
+
+    #[test]
+    fn a_held_free_body_is_not_re_detected_when_its_view_fails_the_gate() {
+        let model = based_box();
+        let camera_from_world = camera_from_world();
+        let in_camera = |world: Isometry3<f64>| camera_from_world * world;
+        let box0 = in_camera(Isometry3::identity());
+        let hand = in_camera(Isometry3::new(
+            Vector3::new(0.0, 0.0, 0.08),
+            Vector3::x() * std::f64::consts::PI,
+        ));
+        // The box's own view and, twice as many points, two more boxes 15 and 30 cm off: most of
+        // the view is off the model, so the tracking gate fails.
+        let mut cluttered = view(&model, &box0);
+        for k in [1.0, 2.0] {
+            cluttered.extend(view(
+                &model,
+                &in_camera(Isometry3::translation(0.15 * k, 0.0, 0.0)),
+            ));
+        }
+        for free in [true, false] {
+            let mut tracker = ObjectTracker::new(model.clone(), TrackerParams::default()).unwrap();
+            tracker.set_free_body(free);
+            tracker.set_holder(Some(&hand));
+            tracker.track(&view(&model, &box0)).unwrap().unwrap();
+            assert_eq!(tracker.detections(), 1);
+            tracker.set_holder(Some(&hand));
+            let e = tracker.track(&cluttered).unwrap().unwrap();
+            if free {
+                // The hand's prediction, refined on the box's own points, stands.
+                assert_eq!(tracker.detections(), 1);
+                let error = pose_error(&model, &e.camera_from_object, &box0).unwrap();
+                assert!(error.translation_m < 1e-3, "{error:?}");
+            } else {
+                // A jointed part may be detected afresh.
+                assert_eq!(tracker.detections(), 2);
+            }
+        }
     }
 
     #[test]
