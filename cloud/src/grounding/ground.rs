@@ -178,12 +178,19 @@ struct TrackedObject {
 /// the visible surfaces: a held tool's working side (a brush's bristles under its head) faces
 /// away from the camera and reaches an object before anything seen of the tool does, so the ε
 /// marker comes late (6 frames for a sweep's strokes at 10 Hz). Once the tool is tracked its
-/// registered model stands for the whole tool: each manipulation segment whose master or slave
-/// is held (in a grasp segment of it) at t_b begins instead at the first frame of the run of
-/// frames before t_b in which the tool is still held and its posed model is within ε of the
-/// cloud of the other entity or of an object the segment gathers (video parsing's marker
-/// equation on the completed cloud). The begin never moves before the end of the segment before
-/// it, and only moves earlier: the model contains every visible point of the tool.
+/// registered model stands for the whole tool: each stroke of a tool sweep (a manipulation
+/// segment that gathers objects) whose master or slave is held (in a grasp segment of it) at
+/// t_b begins instead at the first frame of the run of frames before t_b in which the tool is
+/// still held and its posed model is within ε of the cloud of the other entity or of an object
+/// the stroke gathers (video parsing's marker equation on the completed cloud). The begin never
+/// moves before the end of the segment before it, and only moves earlier: the model contains
+/// every visible point of the tool.
+///
+/// Only strokes, for now. On a placement (a held fruit brought onto its plate) the same rule
+/// moves the begin one frame earlier, nearer the true contact, but the learner's trajectory
+/// families then no longer merge three put_fruit_on_plate demos into one program (one demo
+/// reproduced 9 mm off; 0.1 mm with the visible-surface begins), so placements keep video
+/// parsing's begins until the learner takes the extra frame.
 fn complete_contact_begins(
     labels: &mut [SubtaskLabel],
     candidates: &[&ObjectDescription],
@@ -200,7 +207,10 @@ fn complete_contact_begins(
             .map(|k| clouds[i][k].1.as_slice())
     };
     let ends: Vec<u64> = labels.iter().map(|l| l.end_frame).collect();
-    for label in labels.iter_mut().filter(|l| l.phase == Phase::Manipulation) {
+    for label in labels
+        .iter_mut()
+        .filter(|l| l.phase == Phase::Manipulation && !l.gathered.is_empty())
+    {
         let t_b = label.begin_frame;
         let Some((tool, other)) = [(&label.master, &label.slave), (&label.slave, &label.master)]
             .into_iter()

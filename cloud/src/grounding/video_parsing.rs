@@ -61,9 +61,9 @@
 //!
 //! **Completed contacts.** A held tool's working side may face away from the camera (a brush's
 //! bristles), so its visible cloud reaches an object later than the tool does. Once interaction
-//! estimation has tracked the tool, the pipeline moves the begin of each of its manipulation
-//! segments back over the frames in which the tool's posed model ([`model_cloud_distance`]) is
-//! already within ε ([`earlier_begin`]; `ground.rs`, `complete_contact_begins`).
+//! estimation has tracked the tool, the pipeline moves the begin of each of its sweep strokes
+//! back over the frames in which the tool's posed model ([`model_cloud_distance`]) is already
+//! within ε ([`earlier_begin`]; `ground.rs`, `complete_contact_begins`).
 //!
 //! Pairs: the hand against every object, and every two objects. The table and the background
 //! are ignored by default (everything rests on the table). Object–object contact present from
