@@ -28,6 +28,21 @@ fn record(task: &str, seed: u64, fps: f64) -> std::path::PathBuf {
     path
 }
 
+/// Grounds a recording with the default parameters and the offline reasoner.
+fn ground_offline(
+    path: &std::path::Path,
+) -> Result<
+    (GroundedDemo, fmimic_cloud::grounding::GroundingTimings),
+    fmimic_cloud::grounding::GroundingError,
+> {
+    ground(
+        path,
+        None,
+        &GroundingParams::default(),
+        &OfflineReasoner::default(),
+    )
+}
+
 /// Scores a grounded demo against its recording's ground truth (`fmimic ground --eval`).
 fn evaluated(
     path: &std::path::Path,
@@ -52,13 +67,7 @@ fn evaluated(
 #[test]
 fn grounds_a_pick_and_place_demo() {
     let path = record("put_fruit_on_plate", 3, 10.0);
-    let (demo, timings) = ground(
-        &path,
-        None,
-        &GroundingParams::default(),
-        &OfflineReasoner::default(),
-    )
-    .unwrap();
+    let (demo, timings) = ground_offline(&path).unwrap();
     assert_eq!(
         demo.task_text.as_deref(),
         Some("put the fruit on the plate")
@@ -120,25 +129,9 @@ fn grounds_a_pick_and_place_demo() {
     let bytes = std::fs::read(&path).unwrap();
     let cut = path.with_extension("cut.mcap");
     std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
-    assert!(
-        ground(
-            &cut,
-            None,
-            &GroundingParams::default(),
-            &OfflineReasoner::default()
-        )
-        .is_err()
-    );
+    assert!(ground_offline(&cut).is_err());
     std::fs::write(&cut, b"no recording here").unwrap();
-    assert!(
-        ground(
-            &cut,
-            None,
-            &GroundingParams::default(),
-            &OfflineReasoner::default()
-        )
-        .is_err()
-    );
+    assert!(ground_offline(&cut).is_err());
     std::fs::remove_file(&cut).ok();
     std::fs::remove_file(&path).ok();
 }
@@ -147,13 +140,7 @@ fn grounds_a_pick_and_place_demo() {
 fn task_recognition_finds_the_lid_on_the_saucepan() {
     use fmimic_shared::model::RelationKind;
     let path = record("take_lid_off_saucepan", 1, 5.0);
-    let (demo, _) = ground(
-        &path,
-        None,
-        &GroundingParams::default(),
-        &OfflineReasoner::default(),
-    )
-    .unwrap();
+    let (demo, _) = ground_offline(&path).unwrap();
     assert_eq!(
         demo.task_text.as_deref(),
         Some("take the lid off the saucepan")
@@ -187,13 +174,7 @@ fn a_sweeps_strokes_begin_when_the_hidden_bristles_reach_the_crumbs() {
     // within ε of a crumb 6 frames (10 Hz) after the true shapes do. The tracked brush's model
     // completes the contact (`ground`'s contact completion).
     let path = record("sweep_table", 0, 10.0);
-    let (demo, timings) = ground(
-        &path,
-        None,
-        &GroundingParams::default(),
-        &OfflineReasoner::default(),
-    )
-    .unwrap();
+    let (demo, timings) = ground_offline(&path).unwrap();
     let e = evaluated(&path, &demo, timings);
     std::fs::remove_file(&path).ok();
     assert!(

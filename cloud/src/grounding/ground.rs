@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use fmimic_shared::geometry::{
-    BackProjectionOptions, GeometryError, InstanceMask, KdTree3, back_project_depth,
+    BackProjectionOptions, GeometryError, InstanceMask, back_project_depth,
 };
 use fmimic_shared::model::{ContentHash, EntityTrack, GroundedDemo, Phase, Segment, TimedPose};
 use fmimic_shared::reasoner::Reasoner;
@@ -168,8 +168,8 @@ type FrameClouds = Vec<(u64, Vec<Point3<f64>>)>;
 struct TrackedObject {
     /// Its index among the recording's candidate objects.
     candidate: usize,
-    /// The k-d tree of its model's surface sample, in the object frame.
-    model_tree: KdTree3,
+    /// Its tracker, which holds the model.
+    tracker: ObjectTracker,
     /// ξ_O: its pose per frame where it was found.
     track: Vec<(u64, PoseEstimate)>,
 }
@@ -218,9 +218,8 @@ fn complete_contact_begins(
         else {
             continue;
         };
-        let Some(TrackedObject {
-            model_tree, track, ..
-        }) = index_of(tool).and_then(|i| tracks.iter().find(|t| t.candidate == i))
+        let Some(TrackedObject { tracker, track, .. }) =
+            index_of(tool).and_then(|i| tracks.iter().find(|t| t.candidate == i))
         else {
             continue;
         };
@@ -237,7 +236,7 @@ fn complete_contact_begins(
             held_in(tool, frame)
                 && partners.iter().any(|&p| {
                     cloud_at(p, frame).is_some_and(|points| {
-                        model_cloud_distance(model_tree, pose, points) < epsilon_m
+                        model_cloud_distance(tracker.model_tree(), pose, points) < epsilon_m
                     })
                 })
         });
@@ -457,11 +456,9 @@ pub fn ground(
                 }
             }
             tracker.resolve_near_turns(&clouds[i], &mut track);
-            let model_tree =
-                KdTree3::new(&tracker.model().points_in_object.points).map_err(geometry(0))?;
             Ok(TrackedObject {
                 candidate: i,
-                model_tree,
+                tracker,
                 track,
             })
         })

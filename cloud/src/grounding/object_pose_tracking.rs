@@ -226,6 +226,15 @@ impl ObjectTracker {
     /// a block half hidden by the fingers shows one face, which cannot see a slide across it;
     /// ICP corrects what the view constrains and keeps the hand's motion for the rest. A
     /// non-finite pose counts as none.
+    pub fn set_holder(&mut self, camera_from_holder: Option<&Isometry3<f64>>) {
+        self.holder = camera_from_holder
+            .filter(|h| {
+                h.translation.vector.iter().all(|v| v.is_finite())
+                    && h.rotation.coords.iter().all(|v| v.is_finite())
+            })
+            .copied();
+    }
+
     /// Whether the object is a free body (no joint: a cup, a block, a tool), which moves only
     /// with the hand while held. A jointed part the fingers close on (a button cap pressed, a
     /// door's handle) moves as its joint lets it, and a view that fails the tracking gate there
@@ -234,13 +243,9 @@ impl ObjectTracker {
         self.free_body = free;
     }
 
-    pub fn set_holder(&mut self, camera_from_holder: Option<&Isometry3<f64>>) {
-        self.holder = camera_from_holder
-            .filter(|h| {
-                h.translation.vector.iter().all(|v| v.is_finite())
-                    && h.rotation.coords.iter().all(|v| v.is_finite())
-            })
-            .copied();
+    /// The k-d tree of the model's surface sample, in the object frame.
+    pub fn model_tree(&self) -> &KdTree3 {
+        self.target.tree()
     }
 
     /// The copy of a fresh detection the track continues with: the one nearest the last
@@ -665,10 +670,16 @@ impl ObjectTracker {
             required: 1,
         })?;
         let estimate = self.canonical_copy(points_in_camera, estimate)?;
-        self.previous = None;
-        self.last = Some(estimate);
-        self.last_holder = self.holder;
+        self.settle(estimate);
         Ok(estimate)
+    }
+
+    /// Takes `e` as the pose of the frame just tracked, with no velocity known (it did not
+    /// come from the prediction), and the hand that held the object then.
+    fn settle(&mut self, e: PoseEstimate) {
+        self.previous = None;
+        self.last = Some(e);
+        self.last_holder = self.holder;
     }
 
     /// Where the object should be now: the last pose moved on by the last inter-frame motion.
@@ -770,9 +781,7 @@ impl ObjectTracker {
         };
         if let Some(e) = recovered.filter(passes) {
             self.stats.recovered += 1;
-            self.previous = None;
-            self.last = Some(e);
-            self.last_holder = self.holder;
+            self.settle(e);
             return Ok(Some(e));
         }
         // A weak track is replaced by a fresh detection only when that explains the view better.
@@ -790,9 +799,7 @@ impl ObjectTracker {
         if self.free_body && self.holder.is_some() && self.last_holder.is_some() {
             if let Some(e) = weak {
                 self.stats.recovered += 1;
-                self.previous = None;
-                self.last = Some(e);
-                self.last_holder = self.holder;
+                self.settle(e);
             }
             return Ok(weak);
         }
@@ -806,9 +813,7 @@ impl ObjectTracker {
             (t, i) => i.or(t.map(|(t, _)| t)),
         };
         if let Some(e) = estimate {
-            self.previous = None;
-            self.last = Some(e);
-            self.last_holder = self.holder;
+            self.settle(e);
         }
         Ok(estimate)
     }
