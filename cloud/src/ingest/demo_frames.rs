@@ -217,6 +217,7 @@ impl FrameReader {
     /// Frames without colour (`Frame::color` stays `None`; nothing is decoded for it).
     pub fn without_color(mut self) -> Self {
         self.decode_color = false;
+        self.stream.skip_topic(&self.map.color);
         self
     }
 

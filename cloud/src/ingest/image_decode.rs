@@ -92,19 +92,12 @@ impl<'a> RawPixels<'a> {
         if self.check(limits)? != 2 || !matches!(self.encoding, "16UC1" | "mono16") {
             return Err(format!("encoding {:?} is not 16UC1", self.encoding));
         }
-        let be = self.big_endian;
-        Ok(self
-            .rows(2)
-            .flat_map(|r| r.chunks_exact(2))
-            .map(|b| {
-                let b = [b[0], b[1]];
-                if be {
-                    u16::from_be_bytes(b)
-                } else {
-                    u16::from_le_bytes(b)
-                }
-            })
-            .collect())
+        let convert: fn([u8; 2]) -> u16 = if self.big_endian {
+            u16::from_be_bytes
+        } else {
+            u16::from_le_bytes
+        };
+        Ok(self.samples(convert))
     }
 
     /// `32FC1` samples.
@@ -112,19 +105,27 @@ impl<'a> RawPixels<'a> {
         if self.check(limits)? != 4 || self.encoding != "32FC1" {
             return Err(format!("encoding {:?} is not 32FC1", self.encoding));
         }
-        let be = self.big_endian;
-        Ok(self
-            .rows(4)
-            .flat_map(|r| r.chunks_exact(4))
-            .map(|b| {
-                let b = [b[0], b[1], b[2], b[3]];
-                if be {
-                    f32::from_be_bytes(b)
-                } else {
-                    f32::from_le_bytes(b)
-                }
-            })
-            .collect())
+        let convert: fn([u8; 4]) -> f32 = if self.big_endian {
+            f32::from_be_bytes
+        } else {
+            f32::from_le_bytes
+        };
+        Ok(self.samples(convert))
+    }
+
+    /// Every `N`-byte sample of the (checked) image, row by row, through `convert`. One
+    /// allocation of the final size and exact-size row loops, which the compiler vectorises:
+    /// a 640×480 depth image in well under a millisecond (a chained iterator without a size
+    /// took a third of a 30 Hz demo's decoding).
+    fn samples<T, const N: usize>(self, convert: fn([u8; N]) -> T) -> Vec<T> {
+        let mut out = Vec::with_capacity(self.width as usize * self.height as usize);
+        for row in self.rows(N as u32) {
+            out.extend(
+                row.chunks_exact(N)
+                    .map(|b| convert(b.try_into().expect("chunks_exact yields N bytes"))),
+            );
+        }
+        out
     }
 
     /// Any 8-bit colour or grey encoding as rgb8.
@@ -136,11 +137,12 @@ impl<'a> RawPixels<'a> {
             "mono8" | "8UC1" => |p| [p[0], p[0], p[0]],
             other => return Err(format!("colour encoding {other:?} is not an 8-bit image")),
         };
-        let rgb = self
-            .rows(bpp)
-            .flat_map(|r| r.chunks_exact(bpp as usize))
-            .flat_map(pick)
-            .collect();
+        let mut rgb = Vec::with_capacity(3 * self.width as usize * self.height as usize);
+        for row in self.rows(bpp) {
+            for p in row.chunks_exact(bpp as usize) {
+                rgb.extend_from_slice(&pick(p));
+            }
+        }
         Ok(ColorImage {
             width: self.width,
             height: self.height,
@@ -438,6 +440,40 @@ mod tests {
             data: &data,
         };
         assert_eq!(raw.to_u16(&IngestLimits::default()).unwrap(), [1000, 1]);
+        // 2×2 little-endian 16UC1 and 32FC1, each row padded by 2 bytes.
+        let data = [0xe8, 0x03, 0x02, 0x00, 9, 9, 0x05, 0x00, 0xff, 0xff, 9, 9];
+        let le = RawPixels {
+            width: 2,
+            height: 2,
+            step: 6,
+            encoding: "16UC1",
+            big_endian: false,
+            data: &data,
+        };
+        assert_eq!(
+            le.to_u16(&IngestLimits::default()).unwrap(),
+            [1000, 2, 5, 65535]
+        );
+        let floats: Vec<u8> = [[1.5f32, -2.0], [0.25, 7.0]]
+            .iter()
+            .flat_map(|row| {
+                let mut bytes: Vec<u8> = row.iter().flat_map(|v| v.to_be_bytes()).collect();
+                bytes.extend([0, 0]);
+                bytes
+            })
+            .collect();
+        let metres = RawPixels {
+            width: 2,
+            height: 2,
+            step: 10,
+            encoding: "32FC1",
+            big_endian: true,
+            data: &floats,
+        };
+        assert_eq!(
+            metres.to_f32(&IngestLimits::default()).unwrap(),
+            [1.5, -2.0, 0.25, 7.0]
+        );
         let wrong = RawPixels {
             data: &data[..3],
             ..raw

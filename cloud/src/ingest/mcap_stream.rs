@@ -2,7 +2,7 @@
 //! decompressed one at a time), every length read from the file is bounded, and nothing beyond
 //! the current record is held.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 use std::fs::File;
 use std::io::Read;
 use std::path::{Path, PathBuf};
@@ -57,6 +57,8 @@ pub struct McapStream<R: Read> {
     channels: BTreeMap<u16, Arc<ChannelInfo>>,
     messages: u64,
     failed: bool,
+    /// Topics whose messages are counted but neither copied nor returned.
+    skipped_topics: BTreeSet<String>,
     /// Bytes of the source not read yet, when known: read requests are clamped to it, so a
     /// record length past the end of the file allocates nothing.
     unread: Option<u64>,
@@ -110,8 +112,16 @@ impl<R: Read> McapStream<R> {
             channels: BTreeMap::new(),
             messages: 0,
             failed: false,
+            skipped_topics: BTreeSet::new(),
             unread: None,
         }
+    }
+
+    /// Messages on `topic` are skipped from now on: still counted against the message limit,
+    /// but not copied out of their chunk nor returned (a reader that does not use a recording's
+    /// colour saves copying a third of a typical RGB-D recording's bytes).
+    pub fn skip_topic(&mut self, topic: &str) {
+        self.skipped_topics.insert(topic.to_owned());
     }
 
     /// The channels declared so far.
@@ -126,6 +136,19 @@ impl<R: Read> McapStream<R> {
             messages: self.messages,
             reason: reason.into(),
         }
+    }
+
+    /// One more message read, within the limit.
+    fn count_message(&mut self) -> Result<(), IngestError> {
+        self.messages += 1;
+        if self.messages > MAX_MESSAGES {
+            self.failed = true;
+            return Err(IngestError::TooManyMessages {
+                path: self.path.clone(),
+                limit: MAX_MESSAGES,
+            });
+        }
+        Ok(())
     }
 
     /// The next event, `None` at the clean end of the file. After an error, `None`.
@@ -171,6 +194,20 @@ impl<R: Read> McapStream<R> {
                         return Some(Err(
                             self.corrupt(format!("record opcode {opcode:#04x}: {reason}"))
                         ));
+                    }
+                    // A message's channel id is its record's first two bytes (the length
+                    // checked above): a skipped topic's message goes no further.
+                    if opcode == MESSAGE
+                        && !self.skipped_topics.is_empty()
+                        && self
+                            .channels
+                            .get(&u16::from_le_bytes([data[0], data[1]]))
+                            .is_some_and(|c| self.skipped_topics.contains(&c.topic))
+                    {
+                        if let Err(e) = self.count_message() {
+                            return Some(Err(e));
+                        }
+                        continue;
                     }
                     match mcap::parse_record(opcode, data) {
                         Ok(r) => r.into_owned(),
@@ -231,13 +268,8 @@ impl<R: Read> McapStream<R> {
                         let reason = format!("message on undeclared channel {}", header.channel_id);
                         return Some(Err(self.corrupt(reason)));
                     };
-                    self.messages += 1;
-                    if self.messages > MAX_MESSAGES {
-                        self.failed = true;
-                        return Some(Err(IngestError::TooManyMessages {
-                            path: self.path.clone(),
-                            limit: MAX_MESSAGES,
-                        }));
+                    if let Err(e) = self.count_message() {
+                        return Some(Err(e));
                     }
                     return Some(Ok(McapEvent::Message {
                         channel,
@@ -382,6 +414,47 @@ mod tests {
         assert_eq!(s.first_log_time_ns, Some(0));
         assert_eq!(s.last_log_time_ns, Some(900));
         assert_eq!(s.metadata["fmimic"]["task"], "pick_up_cup");
+    }
+
+    #[test]
+    fn a_skipped_topic_is_counted_but_not_returned() {
+        let mut out = Cursor::new(Vec::new());
+        let mut w = mcap::Writer::new(&mut out).unwrap();
+        let schema = w.add_schema("test.Thing", "jsonschema", b"{}").unwrap();
+        let kept = w
+            .add_channel(schema, "/kept", "json", &BTreeMap::new())
+            .unwrap();
+        let skipped = w
+            .add_channel(schema, "/big", "json", &BTreeMap::new())
+            .unwrap();
+        for i in 0..6u64 {
+            let channel_id = if i % 2 == 0 { kept } else { skipped };
+            let header = mcap::records::MessageHeader {
+                channel_id,
+                sequence: i as u32,
+                log_time: i,
+                publish_time: i,
+            };
+            w.write_to_known_channel(&header, format!("{{\"i\":{i}}}").as_bytes())
+                .unwrap();
+        }
+        w.finish().unwrap();
+        drop(w);
+        let mut stream = McapStream::new(PathBuf::from("two.mcap"), Cursor::new(out.into_inner()));
+        stream.skip_topic("/big");
+        let mut returned = Vec::new();
+        while let Some(event) = stream.next_event() {
+            if let McapEvent::Message { channel, data, .. } = event.unwrap() {
+                returned.push((channel.topic.clone(), String::from_utf8(data).unwrap()));
+            }
+        }
+        let expected: Vec<(String, String)> = [0, 2, 4]
+            .map(|i| ("/kept".to_owned(), format!("{{\"i\":{i}}}")))
+            .into();
+        assert_eq!(returned, expected);
+        // Both channels are still declared, and every message counted.
+        assert_eq!(stream.channels().count(), 2);
+        assert_eq!(stream.messages, 6);
     }
 
     #[test]
