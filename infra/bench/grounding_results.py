@@ -2,6 +2,7 @@
 
     python infra/bench/grounding_results.py --fmimic target/release/fmimic [--width 320 --height 240 --fps 10]
         [--seeds 0,1] [--tasks a,b] [--skip reach_target] [--record-args "--depth-noise-mm 5 --occlude 0.2"]
+        [--demo-dir DIR]
         [--json-dir DIR] [--print-only]
 
 Each demo is recorded by the sim's scripted demonstrator (`fmimic sim record`), grounded by
@@ -15,6 +16,7 @@ rest of the file is kept.
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import pathlib
 import shlex
@@ -47,6 +49,8 @@ def main() -> int:
                     help="comma-separated tasks left out (default: reach_target, no objects and no segments)")
     ap.add_argument("--json-dir", default="", help="keep each demo's `fmimic ground --eval` output here")
     ap.add_argument("--record-args", default="", help="further `fmimic sim record` flags, e.g. perturbations")
+    ap.add_argument("--demo-dir", help="keep the recorded demos here and reuse them on the next run "
+                    "(named by task, variant, seed and a hash of the recording flags)")
     ap.add_argument("--build", default="", help="the build the table was measured with (shown in the text)")
     ap.add_argument("--print-only", action="store_true", help="print the table, leave the results file")
     ap.add_argument("--smooth", action="store_true", help="ground with track smoothing")
@@ -67,10 +71,16 @@ def main() -> int:
         for t in tasks:
             for variant in t["variants"]:
                 for seed in seeds:
-                    demo = pathlib.Path(tmp) / f"{t['name']}-{variant}-{seed}.mcap"
-                    run([args.fmimic, "sim", "record", "--task", t["name"], "--variant", variant, "--seed", str(seed),
-                         "--width", str(args.width), "--height", str(args.height), "--fps", str(args.fps),
-                         "--out", str(demo)] + shlex.split(args.record_args))
+                    record = ["--width", str(args.width), "--height", str(args.height), "--fps", str(args.fps)] \
+                        + shlex.split(args.record_args)
+                    tag = hashlib.sha256(" ".join(record).encode()).hexdigest()[:8]
+                    demo = pathlib.Path(args.demo_dir or tmp) / f"{t['name']}-{variant}-{seed}-{tag}.mcap"
+                    if not (args.demo_dir and demo.exists()):
+                        demo.parent.mkdir(parents=True, exist_ok=True)
+                        partial = demo.with_name(demo.stem + ".partial.mcap")
+                        run([args.fmimic, "sim", "record", "--task", t["name"], "--variant", variant,
+                             "--seed", str(seed), "--out", str(partial)] + record)
+                        partial.rename(demo)
                     try:
                         text = run([args.fmimic, "--data", tmp, "ground", str(demo), "--eval"]
                                    + (["--smooth"] if args.smooth else []))
@@ -83,7 +93,8 @@ def main() -> int:
                         rows.append((t["name"], variant, seed, None, str(err).splitlines()[-1][:80]))
                         continue
                     finally:
-                        demo.unlink(missing_ok=True)
+                        if not args.demo_dir:
+                            demo.unlink(missing_ok=True)
                     rows.append((t["name"], variant, seed, e, ""))
                     print(t["name"], variant, seed, "done", file=sys.stderr)
     seeds_text = f"seed {seeds[0]}" if len(seeds) == 1 else f"seeds {', '.join(map(str, seeds))}"

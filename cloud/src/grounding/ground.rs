@@ -297,8 +297,8 @@ pub fn ground(
     let mut frame_times: BTreeMap<u64, f64> = BTreeMap::new();
     let mut gripper_track: BTreeMap<u64, TimedPose> = BTreeMap::new();
     let mut world_from_camera: Option<Isometry3<f64>> = None;
-    // The world's up direction (+z) in the camera frame, per frame where the pose is known.
-    let mut up_in_camera: BTreeMap<u64, Vector3<f64>> = BTreeMap::new();
+    // The camera's pose in the world, per frame where it is known.
+    let mut camera_poses: BTreeMap<u64, Isometry3<f64>> = BTreeMap::new();
     let mut frames = 0u64;
     let (mut video_parsing, mut object_points) = (0.0, 0.0);
     let mut frame_reading = 0.0;
@@ -333,8 +333,8 @@ pub fn ground(
             if frame.index == 0 {
                 world_from_camera = frame.world_from_camera;
             }
-            if let Some(pose) = &frame.world_from_camera {
-                up_in_camera.insert(frame.index, pose.rotation.inverse() * Vector3::z());
+            if let Some(pose) = frame.world_from_camera {
+                camera_poses.insert(frame.index, pose);
             }
             let gripper = gripper_in_camera(&frame).map_err(|source| GroundingError::HandPose {
                 path: path.to_owned(),
@@ -442,8 +442,9 @@ pub fn ground(
             tracker.set_free_body(candidates[i].joint == "free");
             let mut track = Vec::with_capacity(clouds[i].len());
             for (frame, points) in &clouds[i] {
-                if let Some(up) = up_in_camera.get(frame) {
-                    tracker.set_up_in_camera(up);
+                if let Some(pose) = camera_poses.get(frame) {
+                    // The world's up direction (+z) in the camera frame.
+                    tracker.set_up_in_camera(&(pose.rotation.inverse() * Vector3::z()));
                 }
                 tracker.set_holder(
                     gripper_track
@@ -456,6 +457,15 @@ pub fn ground(
                 }
             }
             tracker.resolve_near_turns(&clouds[i], &mut track);
+            // A part on a slide joint, or fixed, never turns (a static camera without poses).
+            if matches!(candidates[i].joint.as_str(), "slide" | "fixed") {
+                tracker.hold_orientation(&clouds[i], &mut track, |frame| {
+                    camera_poses
+                        .get(&frame)
+                        .copied()
+                        .unwrap_or_else(Isometry3::identity)
+                });
+            }
             Ok(TrackedObject {
                 candidate: i,
                 tracker,

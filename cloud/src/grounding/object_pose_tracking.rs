@@ -8,10 +8,10 @@
 use fmimic_shared::geometry::{
     FpfhParams, GeometryError, GlobalRegistrationParams, IcpConvergence, IcpParams, KdTree3,
     NeighbourSearch, NormalOrientation, NormalParams, PointCloud, RegisterParams,
-    RegistrationTarget, RobustKernel, compute_fpfh, global_registration, icp_point_to_plane,
-    prepare_features, voxel_downsample,
+    RegistrationTarget, RobustKernel, UnseenTurns, compute_fpfh, global_registration,
+    icp_point_to_plane, icp_point_to_plane_translation, prepare_features, voxel_downsample,
 };
-use nalgebra::{Isometry3, Point3, Unit, Vector3};
+use nalgebra::{Isometry3, Point3, Quaternion, Unit, UnitQuaternion, Vector3, Vector4};
 
 use super::object_model::ObjectModel;
 use super::object_symmetry::ObjectSymmetry;
@@ -154,6 +154,25 @@ const COPY_SETTLE_RAD: f64 = 0.25;
 /// Two starts this close modulo the model's symmetry are the same start, radians.
 const SAME_START_RAD: f64 = 0.05;
 
+/// The ICP of tracking and refinement with correspondences up to `distance`, metres, on a
+/// model whose shape does not see `unseen_turns`.
+fn tracking_icp(distance: f64, unseen_turns: UnseenTurns) -> IcpParams {
+    IcpParams {
+        max_correspondence_distance: distance,
+        kernel: RobustKernel::Huber { k: distance / 2.0 },
+        // Open3D's relative test, or a step under 0.01 mm and 0.006° (KISS-ICP's test):
+        // a symmetric object's pose creeps about its axis long after it stopped mattering.
+        convergence: IcpConvergence {
+            max_iterations: 40,
+            step_translation: 1e-5,
+            step_rotation: 1e-4,
+            // … and a turn about a round model's axis, or any turn of a ball, is no step.
+            unseen_turns,
+            ..IcpConvergence::default()
+        },
+    }
+}
+
 fn strided(points: &[Point3<f64>], max: usize) -> Vec<Point3<f64>> {
     let step = points.len().div_ceil(max.max(1)).max(1);
     points.iter().step_by(step).copied().collect()
@@ -241,6 +260,16 @@ impl ObjectTracker {
     /// may still be re-detected. False until set.
     pub fn set_free_body(&mut self, free: bool) {
         self.free_body = free;
+    }
+
+    /// The turns of the model its shape does not show (its continuous symmetry).
+    fn unseen_turns(&self) -> UnseenTurns {
+        let point = self.symmetry.center_in_object;
+        match (self.symmetry.spherical, self.symmetry.axis_in_object) {
+            (true, _) => UnseenTurns::All { point },
+            (false, Some(axis)) => UnseenTurns::Axis { point, axis },
+            (false, None) => UnseenTurns::None,
+        }
     }
 
     /// The k-d tree of the model's surface sample, in the object frame.
@@ -399,19 +428,8 @@ impl ObjectTracker {
         distance: f64,
         max_points: usize,
     ) -> Result<PoseEstimate, GeometryError> {
-        let params = IcpParams {
-            max_correspondence_distance: distance,
-            kernel: RobustKernel::Huber { k: distance / 2.0 },
-            // Open3D's relative test, or a step under 0.01 mm and 0.006° (KISS-ICP's test):
-            // a symmetric object's pose creeps about its axis long after it stopped mattering.
-            convergence: IcpConvergence {
-                max_iterations: 40,
-                step_translation: 1e-5,
-                step_rotation: 1e-4,
-                ..IcpConvergence::default()
-            },
-        };
         let source = strided(observed, max_points);
+        let params = tracking_icp(distance, self.unseen_turns());
         let r = icp_point_to_plane(&source, target, object_from_camera, &params)?;
         Ok(PoseEstimate {
             camera_from_object: renormalized(&r.target_from_source.inverse()),
@@ -819,6 +837,10 @@ impl ObjectTracker {
     }
 }
 
+/// A tracked frame agrees with the orientation of a part that cannot turn when its rotation is
+/// this close to it modulo the model's symmetry, radians (10°).
+const HELD_ORIENTATION_RAD: f64 = 0.1745;
+
 /// Mean advantage per frame (share of the view) a near-symmetric copy of a whole track must
 /// have over the track to replace it ([`ObjectTracker::resolve_near_turns`]).
 const NEAR_TURN_MARGIN: f64 = 0.01;
@@ -938,6 +960,124 @@ impl ObjectTracker {
             };
         }
         Some(turn)
+    }
+
+    /// A part that cannot turn (on a slide joint, or fixed in place) keeps one orientation in
+    /// the world for the whole track. Frame-to-frame tracking does not know it: a small cap
+    /// in 5 mm depth noise, half hidden by the fingers, fits a view as well turned 90° on its
+    /// side, and a re-detection may take that. The orientation most tracked frames agree on
+    /// (within [`HELD_ORIENTATION_RAD`] modulo the symmetry; more than half of them, or
+    /// nothing changes) is averaged over those frames, and every frame is re-fitted by
+    /// translation-only ICP from that orientation, started about the symmetry centre of its
+    /// own estimate, or of the nearest agreeing frame's where it disagreed.
+    /// `world_from_camera` gives the camera's pose per frame (identity: a static camera).
+    /// Returns the orientation held (`world_from_object`), if any.
+    pub fn hold_orientation(
+        &self,
+        clouds: &[(u64, Vec<Point3<f64>>)],
+        track: &mut [(u64, PoseEstimate)],
+        world_from_camera: impl Fn(u64) -> Isometry3<f64>,
+    ) -> Option<UnitQuaternion<f64>> {
+        let in_world: Vec<Isometry3<f64>> = track
+            .iter()
+            .map(|(frame, e)| world_from_camera(*frame) * e.camera_from_object)
+            .collect();
+        let agrees = |a: &Isometry3<f64>, b: &Isometry3<f64>| {
+            self.symmetry.pose_error(a, b).rotation_rad < HELD_ORIENTATION_RAD
+        };
+        let (best, support) = (0..in_world.len())
+            .map(|i| {
+                let support = in_world.iter().filter(|p| agrees(p, &in_world[i])).count();
+                (i, support)
+            })
+            // The most support; the earliest frame among equals.
+            .max_by(|a, b| a.1.cmp(&b.1).then(b.0.cmp(&a.0)))?;
+        if 2 * support <= in_world.len() {
+            return None;
+        }
+        // The agreeing rotations as their copies nearest the best frame's, averaged (the
+        // chordal mean: the normalised sum of sign-aligned quaternions).
+        let reference = in_world[best];
+        let agreeing: Vec<usize> = (0..in_world.len())
+            .filter(|&i| agrees(&in_world[i], &reference))
+            .collect();
+        let sum: Vector4<f64> = agreeing
+            .iter()
+            .map(|&i| &in_world[i])
+            .map(|p| {
+                let q = self
+                    .symmetry
+                    .nearest_copy(p, &reference)
+                    .rotation
+                    .into_inner()
+                    .coords;
+                if q.dot(&reference.rotation.coords) < 0.0 {
+                    -q
+                } else {
+                    q
+                }
+            })
+            .sum();
+        let held = UnitQuaternion::from_quaternion(Quaternion::from(sum));
+        let views: std::collections::BTreeMap<u64, &[Point3<f64>]> =
+            clouds.iter().map(|(f, p)| (*f, p.as_slice())).collect();
+        let center = self.symmetry.center_in_object;
+        let d = self.params.tracking_distance_m;
+        let frames: Vec<u64> = track.iter().map(|(f, _)| *f).collect();
+        for (frame, e) in track.iter_mut() {
+            let world_from_camera = world_from_camera(*frame);
+            // The held orientation about the centre of this frame's estimate when it agrees,
+            // else of the agreeing frame nearest in time (a turned fit's centre may be off).
+            let source = *agreeing
+                .iter()
+                .min_by_key(|&&i| frames[i].abs_diff(*frame))
+                .expect("a majority agrees");
+            let rotation = world_from_camera.rotation.inverse() * held;
+            let centre_in_camera = world_from_camera.inverse() * (in_world[source] * center);
+            let start =
+                Isometry3::from_parts((centre_in_camera - rotation * center).into(), rotation);
+            let refit = views
+                .get(frame)
+                .and_then(|points| self.refit_translation(points, &start, &[3.0 * d, d]));
+            *e = match refit {
+                Some(r) if r.fitness >= e.fitness.min(self.params.min_tracking_fitness) => r,
+                _ => PoseEstimate {
+                    camera_from_object: start,
+                    ..*e
+                },
+            };
+        }
+        Some(held)
+    }
+
+    /// Translation-only ICP from `camera_from_object` through the correspondence distances
+    /// `distances_m` in turn; `None` when it loses the object.
+    fn refit_translation(
+        &self,
+        observed: &[Point3<f64>],
+        camera_from_object: &Isometry3<f64>,
+        distances_m: &[f64],
+    ) -> Option<PoseEstimate> {
+        let source = strided(observed, self.params.tracking_points);
+        let mut object_from_camera = camera_from_object.inverse();
+        let mut estimate = None;
+        for &distance in distances_m {
+            let r = icp_point_to_plane_translation(
+                &source,
+                &self.target,
+                &object_from_camera,
+                &tracking_icp(distance, self.unseen_turns()),
+            )
+            .ok()?;
+            object_from_camera = r.target_from_source;
+            estimate = Some(PoseEstimate {
+                camera_from_object: object_from_camera.inverse(),
+                fitness: r.fitness,
+                inlier_rmse_m: r.inlier_rmse,
+                observed_points: observed.len(),
+            });
+        }
+        estimate
     }
 }
 
@@ -1337,6 +1477,80 @@ mod tests {
             let e = pose_error(&model, &est.camera_from_object, &truth).unwrap();
             assert!(e.translation_m < 0.002 && e.rotation_rad < 0.02, "{e:?}");
         }
+    }
+
+    #[test]
+    fn a_part_that_cannot_turn_keeps_the_orientation_most_frames_agree_on() {
+        let model = l_object();
+        let tracker = ObjectTracker::new(model.clone(), TrackerParams::default()).unwrap();
+        let world_from_object = |k: usize| {
+            Isometry3::from_parts(
+                Translation3::new(0.003 * k as f64, 0.0, -0.002 * k as f64),
+                UnitQuaternion::from_euler_angles(0.3, -0.2, 0.8),
+            )
+        };
+        // The camera turns 2° a frame about its own y axis: in the camera the part turns; in
+        // the world it does not.
+        let world_from_camera = |frame: u64| {
+            Isometry3::from_parts(
+                Translation3::new(0.0, 0.0, 0.6),
+                UnitQuaternion::from_euler_angles(std::f64::consts::PI, 0.035 * frame as f64, 0.0),
+            )
+        };
+        let truth: Vec<Isometry3<f64>> = (0..12)
+            .map(|k| world_from_camera(k as u64).inverse() * world_from_object(k))
+            .collect();
+        let clouds: Vec<(u64, Vec<Point3<f64>>)> = truth
+            .iter()
+            .enumerate()
+            .map(|(k, t)| (k as u64, view(&model, t)))
+            .collect();
+        // Frames 3 and 8 tracked turned 90° on their side and 8 mm off, the rest 1° off.
+        let slight = Isometry3::rotation(Vector3::new(0.0, 0.0, 1f64.to_radians()));
+        let wrong = Isometry3::new(
+            Vector3::new(0.008, 0.0, 0.0),
+            Vector3::new(1.5708, 0.0, 0.0),
+        );
+        let estimate = |pose: Isometry3<f64>| PoseEstimate {
+            camera_from_object: pose,
+            fitness: 0.9,
+            inlier_rmse_m: 0.001,
+            observed_points: 100,
+        };
+        let mut track: Vec<(u64, PoseEstimate)> = truth
+            .iter()
+            .enumerate()
+            .map(|(k, t)| {
+                let off = if k == 3 || k == 8 { wrong } else { slight };
+                (k as u64, estimate(t * off))
+            })
+            .collect();
+        let held = tracker
+            .hold_orientation(&clouds, &mut track, world_from_camera)
+            .unwrap();
+        assert!(
+            held.angle_to(&world_from_object(0).rotation) < 0.02,
+            "{held:?}"
+        );
+        for ((frame, e), t) in track.iter().zip(&truth) {
+            let error = pose_error(&model, &e.camera_from_object, t).unwrap();
+            assert!(
+                error.translation_m < 0.001 && error.rotation_rad < 0.02,
+                "frame {frame}: {error:?}"
+            );
+        }
+        // Without a majority on one orientation nothing changes.
+        let mut split: Vec<(u64, PoseEstimate)> = truth
+            .iter()
+            .enumerate()
+            .map(|(k, t)| (k as u64, estimate(if k % 2 == 0 { *t } else { t * wrong })))
+            .collect();
+        let before = split.clone();
+        assert_eq!(
+            tracker.hold_orientation(&clouds, &mut split, world_from_camera),
+            None
+        );
+        assert_eq!(split, before);
     }
 
     #[test]

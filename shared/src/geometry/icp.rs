@@ -3,7 +3,7 @@
 //! Open3D-style convergence criteria, and the outer loop. Each variant supplies one step
 //! (`icp_point_to_point`, `icp_point_to_plane`).
 
-use nalgebra::{Isometry3, Point3};
+use nalgebra::{Isometry3, Point3, Quaternion, Unit, UnitQuaternion, Vector3};
 
 use super::error::{GeometryError, GeometryResult};
 use super::kdtree::KdTree3;
@@ -74,7 +74,8 @@ impl RobustKernel {
 /// turning about its axis) the Open3D test can stop while the pose still creeps. The step test
 /// (KISS-ICP's criterion, Vizzo et al. 2023) stops instead when an increment moves less than
 /// `step_translation` metres and `step_rotation` radians; set the relative thresholds to 0 to
-/// use it alone. Both step thresholds are 0 (off) by default.
+/// use it alone. Both step thresholds are 0 (off) by default. A symmetric target's unseen
+/// turns (`unseen_turns`) do not count toward the step.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct IcpConvergence {
     pub relative_fitness: f64,
@@ -82,6 +83,50 @@ pub struct IcpConvergence {
     pub max_iterations: usize,
     pub step_translation: f64,
     pub step_rotation: f64,
+    pub unseen_turns: UnseenTurns,
+}
+
+/// Turns of the source that the target's shape does not see: about a round object's axis, or
+/// any turn of a ball. They move no source point off the surface, so a pose creeping along
+/// them has converged for every purpose; the step test measures an increment less its unseen
+/// turn (its swing, and the displacement of a point the turns fix).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub enum UnseenTurns {
+    /// Every turn is seen.
+    #[default]
+    None,
+    /// Turns about the line through `point` along `axis`, target frame.
+    Axis {
+        point: Point3<f64>,
+        axis: Unit<Vector3<f64>>,
+    },
+    /// Every turn about `point`, target frame.
+    All { point: Point3<f64> },
+}
+
+impl UnseenTurns {
+    /// The translation (metres) and rotation (radians) an increment `update` makes, less its
+    /// unseen turn. With `update = T ∘ S` (twist T about the axis, swing S: the swing-twist
+    /// decomposition of its rotation), the rotation is S's angle and the translation the
+    /// displacement of the axis point, which T does not move.
+    pub fn step(&self, update: &Isometry3<f64>) -> (f64, f64) {
+        match self {
+            Self::None => (update.translation.vector.norm(), update.rotation.angle()),
+            Self::Axis { point, axis } => {
+                let q = update.rotation.quaternion();
+                let a = axis.into_inner();
+                let twist = Quaternion::from_parts(q.w, a * q.imag().dot(&a));
+                let swing = if twist.norm() < 1e-12 {
+                    // A half turn about an axis perpendicular to `axis`: all swing.
+                    update.rotation.angle()
+                } else {
+                    (update.rotation * UnitQuaternion::from_quaternion(twist).inverse()).angle()
+                };
+                ((update * point - point).norm(), swing)
+            }
+            Self::All { point } => ((update * point - point).norm(), 0.0),
+        }
+    }
 }
 
 impl Default for IcpConvergence {
@@ -93,6 +138,7 @@ impl Default for IcpConvergence {
             max_iterations: 30,
             step_translation: 0.0,
             step_rotation: 0.0,
+            unseen_turns: UnseenTurns::None,
         }
     }
 }
@@ -106,6 +152,7 @@ impl IcpConvergence {
             max_iterations,
             step_translation: translation,
             step_rotation: rotation,
+            unseen_turns: UnseenTurns::None,
         }
     }
 }
@@ -268,10 +315,10 @@ where
         let (new_fitness, new_rmse) = score(&found, source.len());
         iterations += 1;
         let c = &params.convergence;
+        let (step_translation, step_rotation) = c.unseen_turns.step(&update);
         let small = ((new_fitness - fitness).abs() < c.relative_fitness
             && (new_rmse - rmse).abs() < c.relative_rmse)
-            || (update.translation.vector.norm() < c.step_translation
-                && update.rotation.angle() < c.step_rotation);
+            || (step_translation < c.step_translation && step_rotation < c.step_rotation);
         (fitness, rmse) = (new_fitness, new_rmse);
         if small {
             converged = true;
@@ -303,6 +350,32 @@ mod tests {
         assert_relative_eq!(RobustKernel::Cauchy { k: 1.0 }.weight(1.0), 0.5);
         assert!(RobustKernel::Cauchy { k: 0.0 }.check().is_err());
         assert!(RobustKernel::Huber { k: f64::NAN }.check().is_err());
+    }
+
+    #[test]
+    fn a_step_less_its_unseen_turn() {
+        let point = Point3::new(0.1, -0.2, 0.3);
+        let axis = Vector3::z_axis();
+        let about = |r: UnitQuaternion<f64>| Isometry3::rotation_wrt_point(r, point);
+        let twist = about(UnitQuaternion::from_axis_angle(&axis, 0.2));
+        let round = UnseenTurns::Axis { point, axis };
+        let (t, r) = round.step(&twist);
+        assert!(t < 1e-12 && r < 1e-12, "{t} {r}");
+        // The plain step sees the turn: 0.2 rad, and the origin moved.
+        let (t, r) = UnseenTurns::None.step(&twist);
+        assert_relative_eq!(r, 0.2, epsilon = 1e-12);
+        assert!(t > 0.04);
+        // A tilt of 0.01 rad and a 2 mm slide on top of the twist are seen.
+        let tilt = about(UnitQuaternion::from_axis_angle(&Vector3::x_axis(), 0.01));
+        let slide = Isometry3::translation(0.0, 0.0, 0.002);
+        let (t, r) = round.step(&(slide * twist * tilt));
+        assert_relative_eq!(r, 0.01, epsilon = 1e-9);
+        assert_relative_eq!(t, 0.002, epsilon = 1e-9);
+        // A ball sees no turn at all, only its centre's displacement.
+        let ball = UnseenTurns::All { point };
+        let (t, r) = ball.step(&(slide * tilt));
+        assert_relative_eq!(t, 0.002, epsilon = 1e-9);
+        assert_eq!(r, 0.0);
     }
 
     #[test]

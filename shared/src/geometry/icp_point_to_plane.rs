@@ -3,8 +3,14 @@
 //! `x = (ω, t)` with Jacobian `J_i = (p_i × n_i, n_i)`; each step solves the 6×6 normal
 //! equations `(Σ w_i J_i J_iᵀ) x = -Σ w_i J_i r_i` (weights from the robust kernel, IRLS) and
 //! applies `x` through the exponential map of SO(3).
+//!
+//! [`icp_point_to_plane_translation`] keeps the rotation: with `ω = 0` the Jacobian is `n_i`
+//! alone and each step solves the 3×3 equations `(Σ w_i n_i n_iᵀ) t = -Σ w_i n_i r_i` (a part
+//! that slides on a joint without turning).
 
-use nalgebra::{Isometry3, Matrix6, Point3, Translation3, UnitQuaternion, Vector3, Vector6};
+use nalgebra::{
+    Isometry3, Matrix3, Matrix6, Point3, Translation3, UnitQuaternion, Vector3, Vector6,
+};
 
 use super::error::{GeometryError, GeometryResult};
 use super::icp::{IcpParams, IcpResult, RegistrationTarget, run_icp};
@@ -66,6 +72,64 @@ pub fn icp_point_to_plane(
             Ok(Isometry3::from_parts(
                 Translation3::new(x[3], x[4], x[5]),
                 rotation,
+            ))
+        },
+    )
+}
+
+/// Point-to-plane ICP over the translation alone: the rotation of
+/// `initial_target_from_source` is kept, and the result differs from it by a translation in
+/// the target frame.
+pub fn icp_point_to_plane_translation(
+    source: &[Point3<f64>],
+    target: &RegistrationTarget,
+    initial_target_from_source: &Isometry3<f64>,
+    params: &IcpParams,
+) -> GeometryResult<IcpResult> {
+    let cloud = target.cloud();
+    let normals = cloud.normals.as_ref().ok_or(GeometryError::EmptyInput {
+        what: "point-to-plane ICP target normals",
+    })?;
+    let target_points = &cloud.points;
+    run_icp(
+        source,
+        target,
+        initial_target_from_source,
+        params,
+        3,
+        |moved, found| {
+            let (ntn, ntr) = fold_indices(
+                found.len(),
+                || (Matrix3::<f64>::zeros(), Vector3::<f64>::zeros()),
+                |(mut ntn, mut ntr), k| {
+                    let c = &found[k];
+                    let (p, q, n) = (
+                        &moved[c.source],
+                        &target_points[c.target],
+                        &normals[c.target],
+                    );
+                    let r = (p - q).dot(n);
+                    let w = params.kernel.weight(r);
+                    ntn.ger(w, n, n, 1.0);
+                    ntr.axpy(w * r, n, 1.0);
+                    (ntn, ntr)
+                },
+                |(a, b), (c, d)| (a + c, b + d),
+            );
+            let rhs = -ntr;
+            let t = match ntn.cholesky() {
+                Some(chol) => chol.solve(&rhs),
+                // Every normal in one plane (a flat face seen alone): least-norm solution.
+                None => ntn.svd(true, true).solve(&rhs, 1e-12).map_err(|_| {
+                    GeometryError::Degenerate {
+                        what: "point-to-plane translation ICP",
+                        reason: "normal equations could not be solved",
+                    }
+                })?,
+            };
+            Ok(Isometry3::from_parts(
+                Translation3::from(t),
+                UnitQuaternion::identity(),
             ))
         },
     )
@@ -172,6 +236,30 @@ mod tests {
                 "{result:?}"
             );
         }
+    }
+
+    #[test]
+    fn the_translation_alone_is_recovered_and_the_rotation_kept() {
+        let truth = Isometry3::new(
+            Vector3::new(0.012, -0.008, 0.005),
+            Vector3::new(0.0, 0.15, 0.1),
+        );
+        let (source, target) = scene(&TriangleMesh::mug(), 3, &truth);
+        let mut params = IcpParams::new(0.03);
+        params.convergence = IcpConvergence::by_step(1e-7, 1e-7, 100);
+        // Started at the true rotation and 2 cm off: the true translation, to noise.
+        let start = Isometry3::from_parts(Translation3::new(0.0, 0.01, 0.02), truth.rotation);
+        let result = icp_point_to_plane_translation(&source, &target, &start, &params).unwrap();
+        assert_eq!(result.target_from_source.rotation, truth.rotation);
+        let off = (result.target_from_source.translation.vector - truth.translation.vector).norm();
+        assert!(off < 5e-4, "{off} m, {result:?}");
+        // Started at the wrong rotation, the rotation stays wrong.
+        let turned = Isometry3::from_parts(start.translation, UnitQuaternion::identity());
+        let result = icp_point_to_plane_translation(&source, &target, &turned, &params).unwrap();
+        assert_eq!(
+            result.target_from_source.rotation,
+            UnitQuaternion::identity()
+        );
     }
 
     #[test]

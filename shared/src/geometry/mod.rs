@@ -62,9 +62,10 @@ pub use global_registration::{
     RegisterResult, global_registration, match_features, prepare_features, register,
 };
 pub use icp::{
-    IcpConvergence, IcpParams, IcpResult, RegistrationTarget, RobustKernel, evaluate_registration,
+    IcpConvergence, IcpParams, IcpResult, RegistrationTarget, RobustKernel, UnseenTurns,
+    evaluate_registration,
 };
-pub use icp_point_to_plane::icp_point_to_plane;
+pub use icp_point_to_plane::{icp_point_to_plane, icp_point_to_plane_translation};
 pub use icp_point_to_point::icp_point_to_point;
 pub use kabsch::{SimilarityFit, fit_rigid, fit_similarity};
 pub use mesh_sampling::{TriangleMesh, add_gaussian_noise, random_isometry};
