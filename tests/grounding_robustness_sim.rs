@@ -63,3 +63,24 @@ fn noisy_half_occluded_demos_are_tracked_within_15_mm_p95() {
     assert!(t.p95 <= 15.0, "{task}: translation {t:?}");
     std::fs::remove_file(&path).ok();
 }
+
+#[test]
+fn a_noisy_button_cap_on_its_slide_joint_keeps_its_orientation() {
+    // Measured with `fmimic ground --eval` on this recording: 8 of 26 frames occluded, labels
+    // right, the cap 1.7 / 3.3 mm and 2.2° at the 95th percentile. Before the slide joint's
+    // held orientation (`ObjectTracker::hold_orientation`) the cap was re-detected lying on its
+    // side as the fingers left it: 23.4 mm and 88.9°.
+    let (task, seed) = ("press_button", 0);
+    let path = record_perturbed(task, seed);
+    let params = GroundingParams::default();
+    let (demo, timings) = ground(&path, None, &params, &OfflineReasoner::default()).unwrap();
+    let metadata = demo_metadata(&path).unwrap();
+    let hand = demonstrator_entity(&metadata, &params.video).unwrap();
+    let e = evaluate(&path, &demo, timings, &hand, &ChannelMap::default()).unwrap();
+    assert!(e.segments.labels_correct, "{task}: {:?}", e.segments);
+    let cap = &e.objects["button"];
+    assert!(cap.translation_mm.count >= 10, "{task}: {cap:?}");
+    assert!(cap.translation_mm.p95 <= 15.0, "{task}: {cap:?}");
+    assert!(cap.rotation_deg.p95 <= 10.0, "{task}: {cap:?}");
+    std::fs::remove_file(&path).ok();
+}
