@@ -1509,7 +1509,7 @@ mod tests {
         let slight = Isometry3::rotation(Vector3::new(0.0, 0.0, 1f64.to_radians()));
         let wrong = Isometry3::new(
             Vector3::new(0.008, 0.0, 0.0),
-            Vector3::new(1.5708, 0.0, 0.0),
+            Vector3::new(std::f64::consts::FRAC_PI_2, 0.0, 0.0),
         );
         let estimate = |pose: Isometry3<f64>| PoseEstimate {
             camera_from_object: pose,
