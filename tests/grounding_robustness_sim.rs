@@ -67,7 +67,7 @@ fn noisy_half_occluded_demos_are_tracked_within_15_mm_p95() {
 #[test]
 fn a_noisy_button_cap_on_its_slide_joint_keeps_its_orientation() {
     // Measured with `fmimic ground --eval` on this recording: 8 of 26 frames occluded, labels
-    // right, the cap 1.7 / 3.3 mm and 2.2° at the 95th percentile. Before the slide joint's
+    // right, the cap 1.9 / 4.0 mm and 2.9° at the 95th percentile. Before the slide joint's
     // held orientation (`ObjectTracker::hold_orientation`) the cap was re-detected lying on its
     // side as the fingers left it: 23.4 mm and 88.9°.
     let (task, seed) = ("press_button", 0);
