@@ -11,14 +11,14 @@ use fmimic_cloud::grounding::{
 use fmimic_cloud::ingest::ChannelMap;
 use fmimic_cloud::reasoner::OfflineReasoner;
 
-fn record_perturbed(task: &str, seed: u64) -> std::path::PathBuf {
+fn record_perturbed(task: &str, variant: &str, seed: u64) -> std::path::PathBuf {
     let path = std::env::temp_dir().join(format!(
-        "fmimic-robust-{}-{task}-{seed}.mcap",
+        "fmimic-robust-{}-{task}-{variant}-{seed}.mcap",
         std::process::id()
     ));
     let request = fmimic::sim::RecordRequest {
         task,
-        variant: "seen",
+        variant,
         seed,
         width: 320,
         height: 240,
@@ -45,7 +45,7 @@ fn noisy_half_occluded_demos_are_tracked_within_15_mm_p95() {
     // Measured with `fmimic ground --eval` on this recording: 19 of 82 frames occluded, labels
     // right, boundary error 1 frame, object translation 1.9 / 11.7 mm (median / p95).
     let (task, seed) = ("stack_block", 0);
-    let path = record_perturbed(task, seed);
+    let path = record_perturbed(task, "seen", seed);
     let params = GroundingParams::default();
     let (demo, timings) = ground(&path, None, &params, &OfflineReasoner::default()).unwrap();
     let metadata = demo_metadata(&path).unwrap();
@@ -71,7 +71,7 @@ fn a_noisy_button_cap_on_its_slide_joint_keeps_its_orientation() {
     // held orientation (`ObjectTracker::hold_orientation`) the cap was re-detected lying on its
     // side as the fingers left it: 23.4 mm and 88.9°.
     let (task, seed) = ("press_button", 0);
-    let path = record_perturbed(task, seed);
+    let path = record_perturbed(task, "seen", seed);
     let params = GroundingParams::default();
     let (demo, timings) = ground(&path, None, &params, &OfflineReasoner::default()).unwrap();
     let metadata = demo_metadata(&path).unwrap();
@@ -83,4 +83,49 @@ fn a_noisy_button_cap_on_its_slide_joint_keeps_its_orientation() {
     assert!(cap.translation_mm.p95 <= 15.0, "{task}: {cap:?}");
     assert!(cap.rotation_deg.p95 <= 10.0, "{task}: {cap:?}");
     std::fs::remove_file(&path).ok();
+}
+
+/// Grounds the noisy recording of `task` `variant` (seed 0) and returns the evaluation of one
+/// object, with the segment labels checked.
+fn noisy_object_error(
+    task: &str,
+    variant: &str,
+    object: &str,
+) -> fmimic_cloud::grounding::evaluation::TrackErrors {
+    let path = record_perturbed(task, variant, 0);
+    let params = GroundingParams::default();
+    let (demo, timings) = ground(&path, None, &params, &OfflineReasoner::default()).unwrap();
+    let metadata = demo_metadata(&path).unwrap();
+    let hand = demonstrator_entity(&metadata, &params.video).unwrap();
+    let e = evaluate(&path, &demo, timings, &hand, &ChannelMap::default()).unwrap();
+    std::fs::remove_file(&path).ok();
+    assert!(
+        e.segments.labels_correct,
+        "{task} {variant}: {:?}",
+        e.segments
+    );
+    e.objects[object].clone()
+}
+
+#[test]
+fn a_noisy_pressed_cap_is_kept_out_of_the_fingers() {
+    // Measured with `fmimic ground --eval` on this recording: the cap 2.4 mm at the 95th
+    // percentile. The fingers hide the pressed cap's top and the base most of its sides; the
+    // strip left fits the cap at rest as well, and two frames were tracked there, 14–15 mm
+    // up the slide (15.5 mm), until a pose that would hold the fingertips was ruled out
+    // (`ObjectTracker::hold_orientation`).
+    let cap = noisy_object_error("press_button", "unseen", "button");
+    assert!(cap.translation_mm.count >= 8, "{cap:?}");
+    assert!(cap.translation_mm.p95 <= 15.0, "{cap:?}");
+}
+
+#[test]
+fn a_noisy_cup_poured_into_is_not_re_detected_upside_down() {
+    // Measured with `fmimic ground --eval` on this recording: the target cup 2.7 / 4.4 mm
+    // (median / p95). While the pouring cup hides most of it, its view fits a cup upside down
+    // 4–7 cm off; before a free body nothing holds kept its tilt through re-detections, 8 of
+    // its frames were tracked so (52.6 mm at p95).
+    let cup = noisy_object_error("pour_cup_to_cup", "seen", "target_cup");
+    assert!(cup.translation_mm.count >= 30, "{cup:?}");
+    assert!(cup.translation_mm.p95 <= 15.0, "{cup:?}");
 }

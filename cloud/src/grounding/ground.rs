@@ -162,6 +162,9 @@ pub fn demo_metadata(path: &Path) -> Result<DemoMetadata, GroundingError> {
 const FRAMES_IN_FLIGHT: usize = 4;
 
 /// One object's observed points: (frame, points in the camera frame) per tracked frame.
+/// The demonstrator's observed points kept per frame at most (uniformly strided).
+const HAND_POINTS: usize = 1000;
+
 type FrameClouds = Vec<(u64, Vec<Point3<f64>>)>;
 
 /// An object tracked by interaction estimation.
@@ -294,6 +297,14 @@ pub fn ground(
         .collect();
     let stride = params.tracking_stride.max(1);
     let mut clouds: Vec<FrameClouds> = vec![Vec::new(); candidates.len()];
+    // The demonstrator's own observed points per tracked frame: a pose that puts an object
+    // through the fingers is wrong (`ObjectTracker::hold_orientation`).
+    let hand_mask_id = metadata
+        .mask_labels
+        .iter()
+        .find(|(_, name)| **name == hand)
+        .map(|(id, _)| *id);
+    let mut hand_clouds: BTreeMap<u64, Vec<Point3<f64>>> = BTreeMap::new();
     let mut frame_times: BTreeMap<u64, f64> = BTreeMap::new();
     let mut gripper_track: BTreeMap<u64, TimedPose> = BTreeMap::new();
     let mut world_from_camera: Option<Isometry3<f64>> = None;
@@ -349,29 +360,32 @@ pub fn ground(
             }
             let t = Instant::now();
             let pixel_stride = params.video.pixel_stride(frame.intrinsics.width);
-            for (object, cloud) in candidates.iter().zip(&mut clouds) {
-                let Some(labels) = frame.mask.as_deref() else {
-                    return Err(metadata_error(format!(
-                        "frame {} has no instance mask",
-                        frame.index
-                    )));
-                };
+            let Some(labels) = frame.mask.as_deref() else {
+                return Err(metadata_error(format!(
+                    "frame {} has no instance mask",
+                    frame.index
+                )));
+            };
+            let masked_points = |label: u16| {
                 let options = BackProjectionOptions {
                     stride: pixel_stride,
-                    mask: Some(InstanceMask {
-                        labels,
-                        label: object.mask_id,
-                    }),
+                    mask: Some(InstanceMask { labels, label }),
                 };
-                let points =
-                    back_project_depth(&frame.intrinsics, frame.depth.as_image(), &options)
-                        .map_err(|source| GroundingError::Geometry {
-                            path: path.to_owned(),
-                            frame: frame.index,
-                            source,
-                        })?
-                        .points_in_camera;
+                back_project_depth(&frame.intrinsics, frame.depth.as_image(), &options)
+                    .map(|p| p.points_in_camera)
+                    .map_err(|source| GroundingError::Geometry {
+                        path: path.to_owned(),
+                        frame: frame.index,
+                        source,
+                    })
+            };
+            for (object, cloud) in candidates.iter().zip(&mut clouds) {
+                let points = masked_points(object.mask_id)?;
                 cloud.push((frame.index, strided(points, params.tracker.max_icp_points)));
+            }
+            if let Some(id) = hand_mask_id {
+                let points = masked_points(id)?;
+                hand_clouds.insert(frame.index, strided(points, HAND_POINTS));
             }
             object_points += t.elapsed().as_secs_f64();
         }
@@ -459,7 +473,7 @@ pub fn ground(
             tracker.resolve_near_turns(&clouds[i], &mut track);
             // A part on a slide joint, or fixed, never turns (a static camera without poses).
             if matches!(candidates[i].joint.as_str(), "slide" | "fixed") {
-                tracker.hold_orientation(&clouds[i], &mut track, |frame| {
+                tracker.hold_orientation(&clouds[i], &hand_clouds, &mut track, |frame| {
                     camera_poses
                         .get(&frame)
                         .copied()

@@ -822,7 +822,10 @@ impl ObjectTracker {
             return Ok(weak);
         }
         let weak = weak.map(|w| (w, score(&w)));
-        let estimate = match (weak, lost_as_none(self.initialize(points_in_camera))?) {
+        let last = self.last;
+        let redetected = lost_as_none(self.initialize(points_in_camera))?
+            .filter(|i| !self.tips_over_unheld(last.as_ref(), i));
+        let estimate = match (weak, redetected) {
             (Some((t, t_score)), Some(i)) => Some(if self.score(view.as_ref(), &i) > t_score {
                 i
             } else {
@@ -830,16 +833,59 @@ impl ObjectTracker {
             }),
             (t, i) => i.or(t.map(|(t, _)| t)),
         };
-        if let Some(e) = estimate {
-            self.settle(e);
+        match estimate {
+            Some(e) => self.settle(e),
+            // A rejected re-detection left its pose as the last one.
+            None => self.last = last,
         }
         Ok(estimate)
     }
+
+    /// Whether `e` tips over a free body that stood upright (z within [`MAX_UNHELD_TILT_RAD`]
+    /// of up) in its `last` pose with nothing holding it (now or in the last tracked frame):
+    /// the world's up direction in the object frame then and now more than that apart (a turn
+    /// about the vertical is no tilt). A cup nobody touches does not tip over, yet a view of it
+    /// mostly hidden behind the cup pouring into it fits a re-detection upside down, 4–7 cm
+    /// off. A last pose that is not upright may itself be the error (a first detection in
+    /// noise upside down), which a re-detection may put right. False without an up direction,
+    /// a last pose, or for a ball (every turn of it looks the same).
+    fn tips_over_unheld(&self, last: Option<&PoseEstimate>, e: &PoseEstimate) -> bool {
+        let (Some(last), Some(up)) = (last, self.up_in_camera) else {
+            return false;
+        };
+        if !self.free_body
+            || self.holder.is_some()
+            || self.last_holder.is_some()
+            || self.symmetry.spherical
+        {
+            return false;
+        }
+        let then = last.camera_from_object.rotation.inverse() * up.into_inner();
+        let now = e.camera_from_object.rotation.inverse() * up.into_inner();
+        then.angle(&Vector3::z()) < MAX_UNHELD_TILT_RAD && then.angle(&now) > MAX_UNHELD_TILT_RAD
+    }
 }
+
+/// A free body standing upright (its z axis within this of up, radians: 30°) that nothing
+/// holds keeps its tilt within this through a re-detection
+/// ([`ObjectTracker::tips_over_unheld`]).
+const MAX_UNHELD_TILT_RAD: f64 = std::f64::consts::FRAC_PI_6;
 
 /// A tracked frame agrees with the orientation of a part that cannot turn when its rotation is
 /// this close to it modulo the model's symmetry, radians (10°).
 const HELD_ORIENTATION_RAD: f64 = 0.1745;
+
+/// A demonstrator's point counts as inside a model deeper than this below its surface,
+/// metres. The camera sees the fingers' far side from a face they press, a finger's thickness
+/// off it; 5 mm depth noise put at most 1 point of a pressing gripper's 40 near a button cap
+/// deeper than this in the right pose, and 9–11 in the pose at rest.
+const PENETRATION_M: f64 = 0.002;
+/// A pose holding fewer of the demonstrator's points than this is clear of the hand.
+const MIN_POINTS_INSIDE: usize = 5;
+/// Candidate positions out of the hand are this far apart at least, metres …
+const CANDIDATE_SPACING_M: f64 = 0.002;
+/// … and this many at most, the nearest frames in time first.
+const MAX_CANDIDATES: usize = 6;
 
 /// Mean advantage per frame (share of the view) a near-symmetric copy of a whole track must
 /// have over the track to replace it ([`ObjectTracker::resolve_near_turns`]).
@@ -975,6 +1021,7 @@ impl ObjectTracker {
     pub fn hold_orientation(
         &self,
         clouds: &[(u64, Vec<Point3<f64>>)],
+        hand: &std::collections::BTreeMap<u64, Vec<Point3<f64>>>,
         track: &mut [(u64, PoseEstimate)],
         world_from_camera: impl Fn(u64) -> Isometry3<f64>,
     ) -> Option<UnitQuaternion<f64>> {
@@ -1047,7 +1094,107 @@ impl ObjectTracker {
                 },
             };
         }
+        self.out_of_the_hand(&views, hand, track, &world_from_camera);
         Some(held)
+    }
+
+    /// The observed points of `points` (the demonstrator's) that a model at
+    /// `camera_from_object` would hold inside it, deeper than [`PENETRATION_M`] below the
+    /// surface (the nearest model point's outward face normal tells the side).
+    fn points_inside(&self, points: &[Point3<f64>], camera_from_object: &Isometry3<f64>) -> usize {
+        let Some(normals) = self.target.cloud().normals.as_deref() else {
+            return 0;
+        };
+        let surface = &self.target.cloud().points;
+        let object_from_camera = camera_from_object.inverse();
+        let center = self.symmetry.center_in_object;
+        points
+            .iter()
+            .map(|p| object_from_camera * p)
+            // Farther from the centre than the model's diameter: outside whatever its shape.
+            .filter(|p| (p - center).norm() <= self.model.diameter_m)
+            .filter(|p| {
+                let hit = self.target.tree().nearest(p);
+                (p - surface[hit.index]).dot(&normals[hit.index]) < -PENETRATION_M
+            })
+            .count()
+    }
+
+    /// The hand is solid: a frame whose pose puts the part through the demonstrator's
+    /// observed points is re-fitted (translation only, the held orientation kept) from the
+    /// positions of the frames that are clear of the hand, nearest in time first, and the
+    /// candidate with the fewest points inside replaces it when it halves them. A cap pressed
+    /// into its base shows a strip of its sides under the fingers, which fits as well at rest
+    /// (the strip the bottom of the sides) as pressed (the top); at rest the cap would hold
+    /// the fingertips.
+    fn out_of_the_hand(
+        &self,
+        views: &std::collections::BTreeMap<u64, &[Point3<f64>]>,
+        hand: &std::collections::BTreeMap<u64, Vec<Point3<f64>>>,
+        track: &mut [(u64, PoseEstimate)],
+        world_from_camera: &impl Fn(u64) -> Isometry3<f64>,
+    ) {
+        if hand.is_empty() {
+            return;
+        }
+        let inside: Vec<usize> = track
+            .iter()
+            .map(|(f, e)| {
+                hand.get(f)
+                    .map_or(0, |h| self.points_inside(h, &e.camera_from_object))
+            })
+            .collect();
+        let in_world: Vec<Isometry3<f64>> = track
+            .iter()
+            .map(|(f, e)| world_from_camera(*f) * e.camera_from_object)
+            .collect();
+        let clear: Vec<usize> = (0..track.len())
+            .filter(|&i| inside[i] < MIN_POINTS_INSIDE)
+            .collect();
+        let d = self.params.tracking_distance_m;
+        let mut replaced = Vec::new();
+        for k in (0..track.len()).filter(|&k| inside[k] >= MIN_POINTS_INSIDE) {
+            let frame = track[k].0;
+            let (Some(points), Some(hand_points)) = (views.get(&frame), hand.get(&frame)) else {
+                continue;
+            };
+            let mut nearest = clear.clone();
+            nearest.sort_by_key(|&j| track[j].0.abs_diff(frame));
+            let mut starts: Vec<Vector3<f64>> = Vec::new();
+            for j in nearest {
+                let t = in_world[j].translation.vector;
+                if starts.iter().all(|s| (s - t).norm() > CANDIDATE_SPACING_M) {
+                    starts.push(t);
+                    if starts.len() == MAX_CANDIDATES {
+                        break;
+                    }
+                }
+            }
+            let camera_from_world = world_from_camera(frame).inverse();
+            let mut best: Option<(usize, PoseEstimate)> = None;
+            for t in starts {
+                let start =
+                    camera_from_world * Isometry3::from_parts(t.into(), in_world[k].rotation);
+                let Some(r) = self.refit_translation(points, &start, &[3.0 * d, d]) else {
+                    continue;
+                };
+                if r.fitness < self.params.min_tracking_fitness {
+                    continue;
+                }
+                let n = self.points_inside(hand_points, &r.camera_from_object);
+                if best.as_ref().is_none_or(|(m, _)| n < *m) {
+                    best = Some((n, r));
+                }
+            }
+            if let Some((n, r)) = best
+                && 2 * n < inside[k]
+            {
+                replaced.push((k, r));
+            }
+        }
+        for (k, r) in replaced {
+            track[k].1 = r;
+        }
     }
 
     /// Translation-only ICP from `camera_from_object` through the correspondence distances
@@ -1227,6 +1374,7 @@ mod tests {
     use super::*;
     use crate::ingest::{ObjectDescription, ObjectPiece, PieceShape};
     use nalgebra::{Translation3, UnitQuaternion, Vector3};
+    use std::collections::BTreeMap;
 
     /// An L-shaped object (no symmetry) seen from a camera: points of the faces toward it.
     fn l_object() -> ObjectModel {
@@ -1418,6 +1566,40 @@ mod tests {
     }
 
     #[test]
+    fn a_free_body_nothing_holds_is_not_re_detected_tipped_over() {
+        let model = l_object();
+        let camera_from_world = camera_from_world();
+        let up = camera_from_world.rotation * Vector3::z();
+        let upright = camera_from_world * Isometry3::translation(0.0, 0.0, 0.0);
+        // The next view is of the L upside down and 5 cm on: the gate fails, and a re-detection
+        // finds it there.
+        let tipped = camera_from_world
+            * Isometry3::new(
+                Vector3::new(0.05, 0.0, 0.08),
+                Vector3::x() * std::f64::consts::PI,
+            );
+        let tilt =
+            |e: &PoseEstimate| (e.camera_from_object.rotation.inverse() * up).angle(&Vector3::z());
+        for free in [true, false] {
+            let mut tracker = ObjectTracker::new(model.clone(), TrackerParams::default()).unwrap();
+            tracker.set_free_body(free);
+            tracker.set_up_in_camera(&up);
+            tracker.track(&view(&model, &upright)).unwrap().unwrap();
+            let e = tracker.track(&view(&model, &tipped)).unwrap();
+            assert_eq!(tracker.detections(), 2, "free {free}");
+            if free {
+                // Rejected: whatever ICP kept, nothing tipped, and the last pose stays upright.
+                assert!(e.is_none_or(|e| tilt(&e) < MAX_UNHELD_TILT_RAD), "{e:?}");
+                assert!(tilt(tracker.last().unwrap()) < MAX_UNHELD_TILT_RAD);
+            } else {
+                // A jointed part (a door swung open) may be found turned.
+                let error = pose_error(&model, &e.unwrap().camera_from_object, &tipped).unwrap();
+                assert!(error.translation_m < 0.005, "{error:?}");
+            }
+        }
+    }
+
+    #[test]
     fn a_held_free_body_is_not_re_detected_when_its_view_fails_the_gate() {
         let model = based_box();
         let camera_from_world = camera_from_world();
@@ -1480,6 +1662,102 @@ mod tests {
     }
 
     #[test]
+    fn a_pressed_cap_that_would_hold_the_fingertips_is_moved_out_of_the_hand() {
+        // A 30 × 30 × 20 mm cap on a slide joint (as in press_button unseen), seen obliquely.
+        let cap = ObjectModel::from_description(&ObjectDescription {
+            name: "button".into(),
+            mask_id: 1,
+            joint: "slide".into(),
+            parent: String::new(),
+            pieces: vec![ObjectPiece {
+                shape: PieceShape::Box {
+                    half_extents: Vector3::new(0.015, 0.015, 0.01),
+                },
+                object_from_piece: Isometry3::translation(0.0, 0.0, 0.01),
+                collides: true,
+            }],
+        })
+        .unwrap();
+        let tracker = ObjectTracker::new(cap.clone(), TrackerParams::default()).unwrap();
+        let rest = Isometry3::from_parts(
+            Translation3::new(0.0, 0.0, 0.5),
+            UnitQuaternion::from_euler_angles(std::f64::consts::PI - 0.7, 0.0, 0.5),
+        );
+        let pressed = rest * Isometry3::translation(0.0, 0.0, -0.012);
+        // Frames 0–3 at rest, 4–7 pressed 12 mm into the base: the fingers hide the top, the
+        // base all but the top 8 mm of the sides.
+        let truth: Vec<Isometry3<f64>> =
+            (0..8).map(|k| if k < 4 { rest } else { pressed }).collect();
+        let clouds: Vec<(u64, Vec<Point3<f64>>)> = truth
+            .iter()
+            .enumerate()
+            .map(|(k, t)| {
+                let points = view(&cap, t);
+                if k < 4 {
+                    return (k as u64, points);
+                }
+                let strip = points
+                    .into_iter()
+                    .filter(|p| {
+                        let z = (t.inverse() * p).z;
+                        (0.012..0.0195).contains(&z)
+                    })
+                    .collect();
+                (k as u64, strip)
+            })
+            .collect();
+        // A 20 × 20 × 15 mm fingertip on the pressed top: its top face and two sides.
+        let mut fingertip = Vec::new();
+        for i in 0..=10 {
+            for j in 0..=10 {
+                let (a, b) = (-0.01 + 0.002 * i as f64, 0.02 + 0.0015 * j as f64);
+                fingertip.push(Point3::new(a, -0.01 + 0.002 * j as f64, 0.035));
+                fingertip.push(Point3::new(0.01, a, b));
+                fingertip.push(Point3::new(-0.01, a, b));
+            }
+        }
+        let hand: BTreeMap<u64, Vec<Point3<f64>>> = (4..8)
+            .map(|k| (k, fingertip.iter().map(|p| pressed * p).collect()))
+            .collect();
+        // Frame 6 tracked at rest: its strip fits the bottom of the sides there.
+        let track: Vec<(u64, PoseEstimate)> = truth
+            .iter()
+            .enumerate()
+            .map(|(k, t)| {
+                let pose = if k == 6 { rest } else { *t };
+                let e = PoseEstimate {
+                    camera_from_object: pose,
+                    fitness: 1.0,
+                    inlier_rmse_m: 0.001,
+                    observed_points: clouds[k].1.len(),
+                };
+                (k as u64, e)
+            })
+            .collect();
+        let error_at_6 = |track: &[(u64, PoseEstimate)]| {
+            pose_error(&cap, &track[6].1.camera_from_object, &pressed)
+                .unwrap()
+                .translation_m
+        };
+        let mut blind = track.clone();
+        tracker.hold_orientation(&clouds, &BTreeMap::new(), &mut blind, |_| {
+            Isometry3::identity()
+        });
+        assert!(
+            error_at_6(&blind) > 0.01,
+            "the view alone tells: {}",
+            error_at_6(&blind)
+        );
+        let mut seen = track;
+        tracker.hold_orientation(&clouds, &hand, &mut seen, |_| Isometry3::identity());
+        assert!(error_at_6(&seen) < 0.001, "{}", error_at_6(&seen));
+        for ((frame, e), t) in seen.iter().zip(&truth) {
+            let error = pose_error(&cap, &e.camera_from_object, t).unwrap();
+            assert!(error.translation_m < 0.001, "frame {frame}: {error:?}");
+        }
+    }
+
+    #[test]
     fn a_part_that_cannot_turn_keeps_the_orientation_most_frames_agree_on() {
         let model = l_object();
         let tracker = ObjectTracker::new(model.clone(), TrackerParams::default()).unwrap();
@@ -1526,7 +1804,7 @@ mod tests {
             })
             .collect();
         let held = tracker
-            .hold_orientation(&clouds, &mut track, world_from_camera)
+            .hold_orientation(&clouds, &BTreeMap::new(), &mut track, world_from_camera)
             .unwrap();
         assert!(
             held.angle_to(&world_from_object(0).rotation) < 0.02,
@@ -1547,7 +1825,7 @@ mod tests {
             .collect();
         let before = split.clone();
         assert_eq!(
-            tracker.hold_orientation(&clouds, &mut split, world_from_camera),
+            tracker.hold_orientation(&clouds, &BTreeMap::new(), &mut split, world_from_camera),
             None
         );
         assert_eq!(split, before);

@@ -9,12 +9,44 @@
 //! that slides on a joint without turning).
 
 use nalgebra::{
-    Isometry3, Matrix3, Matrix6, Point3, Translation3, UnitQuaternion, Vector3, Vector6,
+    DMatrix, DVector, Isometry3, Matrix3, Matrix6, Point3, SMatrix, SVector, Translation3,
+    UnitQuaternion, Vector3, Vector6,
 };
 
 use super::error::{GeometryError, GeometryResult};
 use super::icp::{IcpParams, IcpResult, RegistrationTarget, run_icp};
 use super::parallel::fold_indices;
+
+/// The target's normals, which point-to-plane ICP needs.
+fn target_normals(target: &RegistrationTarget) -> GeometryResult<&[Vector3<f64>]> {
+    target
+        .cloud()
+        .normals
+        .as_deref()
+        .ok_or(GeometryError::EmptyInput {
+            what: "point-to-plane ICP target normals",
+        })
+}
+
+/// Solves the normal equations `a x = b` of one ICP step: by Cholesky, or where `a` is
+/// rank-deficient (a plane slides on a plane, a flat face seen alone) the least-norm solution.
+fn solve_normal_equations<const N: usize>(
+    a: SMatrix<f64, N, N>,
+    b: SVector<f64, N>,
+    what: &'static str,
+) -> GeometryResult<SVector<f64, N>> {
+    if let Some(chol) = a.cholesky() {
+        return Ok(chol.solve(&b));
+    }
+    DMatrix::from_column_slice(N, N, a.as_slice())
+        .svd(true, true)
+        .solve(&DVector::from_column_slice(b.as_slice()), 1e-12)
+        .map(|x| SVector::<f64, N>::from_column_slice(x.as_slice()))
+        .map_err(|_| GeometryError::Degenerate {
+            what,
+            reason: "normal equations could not be solved",
+        })
+}
 
 /// Point-to-plane ICP of `source` onto `target` (which must carry normals), starting at
 /// `initial_target_from_source`.
@@ -24,11 +56,8 @@ pub fn icp_point_to_plane(
     initial_target_from_source: &Isometry3<f64>,
     params: &IcpParams,
 ) -> GeometryResult<IcpResult> {
-    let cloud = target.cloud();
-    let normals = cloud.normals.as_ref().ok_or(GeometryError::EmptyInput {
-        what: "point-to-plane ICP target normals",
-    })?;
-    let target_points = &cloud.points;
+    let normals = target_normals(target)?;
+    let target_points = &target.cloud().points;
     run_icp(
         source,
         target,
@@ -57,17 +86,7 @@ pub fn icp_point_to_plane(
                 },
                 |(a, b), (c, d)| (a + c, b + d),
             );
-            let rhs = -jtr;
-            let x = match jtj.cholesky() {
-                Some(chol) => chol.solve(&rhs),
-                // Rank-deficient (e.g. a plane slides on a plane): least-norm solution.
-                None => jtj.svd(true, true).solve(&rhs, 1e-12).map_err(|_| {
-                    GeometryError::Degenerate {
-                        what: "point-to-plane ICP",
-                        reason: "normal equations could not be solved",
-                    }
-                })?,
-            };
+            let x = solve_normal_equations(jtj, -jtr, "point-to-plane ICP")?;
             let rotation = UnitQuaternion::from_scaled_axis(Vector3::new(x[0], x[1], x[2]));
             Ok(Isometry3::from_parts(
                 Translation3::new(x[3], x[4], x[5]),
@@ -86,11 +105,8 @@ pub fn icp_point_to_plane_translation(
     initial_target_from_source: &Isometry3<f64>,
     params: &IcpParams,
 ) -> GeometryResult<IcpResult> {
-    let cloud = target.cloud();
-    let normals = cloud.normals.as_ref().ok_or(GeometryError::EmptyInput {
-        what: "point-to-plane ICP target normals",
-    })?;
-    let target_points = &cloud.points;
+    let normals = target_normals(target)?;
+    let target_points = &target.cloud().points;
     run_icp(
         source,
         target,
@@ -116,17 +132,7 @@ pub fn icp_point_to_plane_translation(
                 },
                 |(a, b), (c, d)| (a + c, b + d),
             );
-            let rhs = -ntr;
-            let t = match ntn.cholesky() {
-                Some(chol) => chol.solve(&rhs),
-                // Every normal in one plane (a flat face seen alone): least-norm solution.
-                None => ntn.svd(true, true).solve(&rhs, 1e-12).map_err(|_| {
-                    GeometryError::Degenerate {
-                        what: "point-to-plane translation ICP",
-                        reason: "normal equations could not be solved",
-                    }
-                })?,
-            };
+            let t = solve_normal_equations(ntn, -ntr, "point-to-plane translation ICP")?;
             Ok(Isometry3::from_parts(
                 Translation3::from(t),
                 UnitQuaternion::identity(),
