@@ -162,6 +162,11 @@ pub fn demo_metadata(path: &Path) -> Result<DemoMetadata, GroundingError> {
 const FRAMES_IN_FLIGHT: usize = 4;
 
 /// One object's observed points: (frame, points in the camera frame) per tracked frame.
+/// Whether the object is a part that cannot turn: on a slide joint, or fixed in place.
+fn cannot_turn(object: &ObjectDescription) -> bool {
+    matches!(object.joint.as_str(), "slide" | "fixed")
+}
+
 /// The demonstrator's observed points kept per frame at most (uniformly strided).
 const HAND_POINTS: usize = 1000;
 
@@ -297,13 +302,15 @@ pub fn ground(
         .collect();
     let stride = params.tracking_stride.max(1);
     let mut clouds: Vec<FrameClouds> = vec![Vec::new(); candidates.len()];
-    // The demonstrator's own observed points per tracked frame: a pose that puts an object
-    // through the fingers is wrong (`ObjectTracker::hold_orientation`).
+    // The demonstrator's own observed points per tracked frame, where a part on a slide joint
+    // or fixed will use them: a pose that puts it through the fingers is wrong
+    // (`ObjectTracker::hold_orientation`).
     let hand_mask_id = metadata
         .mask_labels
         .iter()
         .find(|(_, name)| **name == hand)
-        .map(|(id, _)| *id);
+        .map(|(id, _)| *id)
+        .filter(|_| candidates.iter().any(|o| cannot_turn(o)));
     let mut hand_clouds: BTreeMap<u64, Vec<Point3<f64>>> = BTreeMap::new();
     let mut frame_times: BTreeMap<u64, f64> = BTreeMap::new();
     let mut gripper_track: BTreeMap<u64, TimedPose> = BTreeMap::new();
@@ -472,7 +479,7 @@ pub fn ground(
             }
             tracker.resolve_near_turns(&clouds[i], &mut track);
             // A part on a slide joint, or fixed, never turns (a static camera without poses).
-            if matches!(candidates[i].joint.as_str(), "slide" | "fixed") {
+            if cannot_turn(candidates[i]) {
                 tracker.hold_orientation(&clouds[i], &hand_clouds, &mut track, |frame| {
                     camera_poses
                         .get(&frame)
