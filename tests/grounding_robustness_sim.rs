@@ -6,7 +6,7 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use fmimic_cloud::grounding::{
-    GroundingParams, demo_metadata, demonstrator_entity, evaluate, ground,
+    GroundingEvaluation, GroundingParams, demo_metadata, demonstrator_entity, evaluate, ground,
 };
 use fmimic_cloud::ingest::ChannelMap;
 use fmimic_cloud::reasoner::OfflineReasoner;
@@ -40,62 +40,16 @@ fn occluded_frames(path: &std::path::Path) -> usize {
     p["occluded_frames"].as_array().unwrap().len()
 }
 
-#[test]
-fn noisy_half_occluded_demos_are_tracked_within_15_mm_p95() {
-    // Measured with `fmimic ground --eval` on this recording: 19 of 82 frames occluded, labels
-    // right, boundary error 1 frame, object translation 1.9 / 11.7 mm (median / p95).
-    let (task, seed) = ("stack_block", 0);
-    let path = record_perturbed(task, "seen", seed);
+/// Grounds the noisy recording of `task` `variant` (seed 0) and evaluates it against its
+/// ground truth, with the segment labels checked; also the recording's frame count and how
+/// many of its frames were occluded.
+fn noisy_evaluation(task: &str, variant: &str) -> (GroundingEvaluation, usize, usize) {
+    let path = record_perturbed(task, variant, 0);
     let params = GroundingParams::default();
     let (demo, timings) = ground(&path, None, &params, &OfflineReasoner::default()).unwrap();
     let metadata = demo_metadata(&path).unwrap();
     let frames = metadata.frames.unwrap() as usize;
     let occluded = occluded_frames(&path);
-    assert!(
-        occluded * 10 >= frames && occluded * 10 <= frames * 4,
-        "{task}: {occluded} of {frames} frames occluded"
-    );
-    let hand = demonstrator_entity(&metadata, &params.video).unwrap();
-    let e = evaluate(&path, &demo, timings, &hand, &ChannelMap::default()).unwrap();
-    assert!(e.segments.labels_correct, "{task}: {:?}", e.segments);
-    let t = e.tracking.translation_mm;
-    assert!(t.count > 20, "{task}: {t:?}");
-    assert!(t.p95 <= 15.0, "{task}: translation {t:?}");
-    std::fs::remove_file(&path).ok();
-}
-
-#[test]
-fn a_noisy_button_cap_on_its_slide_joint_keeps_its_orientation() {
-    // Measured with `fmimic ground --eval` on this recording: 8 of 26 frames occluded, labels
-    // right, the cap 1.9 / 4.0 mm and 2.9° at the 95th percentile. Before the slide joint's
-    // held orientation (`ObjectTracker::hold_orientation`) the cap was re-detected lying on its
-    // side as the fingers left it: 23.4 mm and 88.9°.
-    let (task, seed) = ("press_button", 0);
-    let path = record_perturbed(task, "seen", seed);
-    let params = GroundingParams::default();
-    let (demo, timings) = ground(&path, None, &params, &OfflineReasoner::default()).unwrap();
-    let metadata = demo_metadata(&path).unwrap();
-    let hand = demonstrator_entity(&metadata, &params.video).unwrap();
-    let e = evaluate(&path, &demo, timings, &hand, &ChannelMap::default()).unwrap();
-    assert!(e.segments.labels_correct, "{task}: {:?}", e.segments);
-    let cap = &e.objects["button"];
-    assert!(cap.translation_mm.count >= 10, "{task}: {cap:?}");
-    assert!(cap.translation_mm.p95 <= 15.0, "{task}: {cap:?}");
-    assert!(cap.rotation_deg.p95 <= 10.0, "{task}: {cap:?}");
-    std::fs::remove_file(&path).ok();
-}
-
-/// Grounds the noisy recording of `task` `variant` (seed 0) and returns the evaluation of one
-/// object, with the segment labels checked.
-fn noisy_object_error(
-    task: &str,
-    variant: &str,
-    object: &str,
-) -> fmimic_cloud::grounding::evaluation::TrackErrors {
-    let path = record_perturbed(task, variant, 0);
-    let params = GroundingParams::default();
-    let (demo, timings) = ground(&path, None, &params, &OfflineReasoner::default()).unwrap();
-    let metadata = demo_metadata(&path).unwrap();
     let hand = demonstrator_entity(&metadata, &params.video).unwrap();
     let e = evaluate(&path, &demo, timings, &hand, &ChannelMap::default()).unwrap();
     std::fs::remove_file(&path).ok();
@@ -104,7 +58,35 @@ fn noisy_object_error(
         "{task} {variant}: {:?}",
         e.segments
     );
-    e.objects[object].clone()
+    (e, frames, occluded)
+}
+
+#[test]
+fn noisy_half_occluded_demos_are_tracked_within_15_mm_p95() {
+    // Measured with `fmimic ground --eval` on this recording: 19 of 82 frames occluded, labels
+    // right, boundary error 1 frame, object translation 1.9 / 11.7 mm (median / p95).
+    let task = "stack_block";
+    let (e, frames, occluded) = noisy_evaluation(task, "seen");
+    assert!(
+        occluded * 10 >= frames && occluded * 10 <= frames * 4,
+        "{task}: {occluded} of {frames} frames occluded"
+    );
+    let t = e.tracking.translation_mm;
+    assert!(t.count > 20, "{task}: {t:?}");
+    assert!(t.p95 <= 15.0, "{task}: translation {t:?}");
+}
+
+#[test]
+fn a_noisy_button_cap_on_its_slide_joint_keeps_its_orientation() {
+    // Measured with `fmimic ground --eval` on this recording: 8 of 26 frames occluded, labels
+    // right, the cap 1.9 / 4.0 mm and 2.9° at the 95th percentile. Before the slide joint's
+    // held orientation (`ObjectTracker::hold_orientation`) the cap was re-detected lying on its
+    // side as the fingers left it: 23.4 mm and 88.9°.
+    let task = "press_button";
+    let cap = noisy_evaluation(task, "seen").0.objects["button"].clone();
+    assert!(cap.translation_mm.count >= 10, "{task}: {cap:?}");
+    assert!(cap.translation_mm.p95 <= 15.0, "{task}: {cap:?}");
+    assert!(cap.rotation_deg.p95 <= 10.0, "{task}: {cap:?}");
 }
 
 #[test]
@@ -114,7 +96,7 @@ fn a_noisy_pressed_cap_is_kept_out_of_the_fingers() {
     // strip left fits the cap at rest as well, and two frames were tracked there, 14–15 mm
     // up the slide (15.5 mm), until a pose that would hold the fingertips was ruled out
     // (`ObjectTracker::hold_orientation`).
-    let cap = noisy_object_error("press_button", "unseen", "button");
+    let cap = noisy_evaluation("press_button", "unseen").0.objects["button"].clone();
     assert!(cap.translation_mm.count >= 8, "{cap:?}");
     assert!(cap.translation_mm.p95 <= 15.0, "{cap:?}");
 }
@@ -125,7 +107,7 @@ fn a_noisy_cup_poured_into_is_not_re_detected_upside_down() {
     // (median / p95). While the pouring cup hides most of it, its view fits a cup upside down
     // 4–7 cm off; before a free body nothing holds kept its tilt through re-detections, 8 of
     // its frames were tracked so (52.6 mm at p95).
-    let cup = noisy_object_error("pour_cup_to_cup", "seen", "target_cup");
+    let cup = noisy_evaluation("pour_cup_to_cup", "seen").0.objects["target_cup"].clone();
     assert!(cup.translation_mm.count >= 30, "{cup:?}");
     assert!(cup.translation_mm.p95 <= 15.0, "{cup:?}");
 }

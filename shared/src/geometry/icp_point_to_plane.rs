@@ -9,12 +9,12 @@
 //! that slides on a joint without turning).
 
 use nalgebra::{
-    DMatrix, DVector, Isometry3, Matrix3, Matrix6, Point3, SMatrix, SVector, Translation3,
-    UnitQuaternion, Vector3, Vector6,
+    DMatrix, DVector, Isometry3, Point3, SMatrix, SVector, Translation3, UnitQuaternion, Vector3,
+    Vector6,
 };
 
 use super::error::{GeometryError, GeometryResult};
-use super::icp::{IcpParams, IcpResult, RegistrationTarget, run_icp};
+use super::icp::{Correspondence, IcpParams, IcpResult, RegistrationTarget, run_icp};
 use super::parallel::fold_indices;
 
 /// The target's normals, which point-to-plane ICP needs.
@@ -48,6 +48,36 @@ fn solve_normal_equations<const N: usize>(
         })
 }
 
+/// The normal equations `(Σ w_i J_i J_iᵀ, Σ w_i J_i r_i)` of one point-to-plane step over the
+/// correspondences `found` (source points already `moved` into the target frame), with the
+/// point-to-plane residual `r_i = (p_i - q_i) · n_i`, its robust weight `w_i`, and the Jacobian
+/// `jacobian(p_i, n_i)`; accumulated per thread, then summed.
+fn normal_equations<const N: usize>(
+    moved: &[Point3<f64>],
+    found: &[Correspondence],
+    target: &RegistrationTarget,
+    normals: &[Vector3<f64>],
+    params: &IcpParams,
+    jacobian: impl Fn(&Point3<f64>, &Vector3<f64>) -> SVector<f64, N> + Sync + Send,
+) -> (SMatrix<f64, N, N>, SVector<f64, N>) {
+    let target_points = &target.cloud().points;
+    fold_indices(
+        found.len(),
+        || (SMatrix::<f64, N, N>::zeros(), SVector::<f64, N>::zeros()),
+        |(mut jtj, mut jtr), k| {
+            let c = &found[k];
+            let (p, n) = (&moved[c.source], &normals[c.target]);
+            let r = (p - target_points[c.target]).dot(n);
+            let w = params.kernel.weight(r);
+            let j = jacobian(p, n);
+            jtj.ger(w, &j, &j, 1.0);
+            jtr.axpy(w * r, &j, 1.0);
+            (jtj, jtr)
+        },
+        |(a, b), (c, d)| (a + c, b + d),
+    )
+}
+
 /// Point-to-plane ICP of `source` onto `target` (which must carry normals), starting at
 /// `initial_target_from_source`.
 pub fn icp_point_to_plane(
@@ -57,7 +87,6 @@ pub fn icp_point_to_plane(
     params: &IcpParams,
 ) -> GeometryResult<IcpResult> {
     let normals = target_normals(target)?;
-    let target_points = &target.cloud().points;
     run_icp(
         source,
         target,
@@ -65,27 +94,10 @@ pub fn icp_point_to_plane(
         params,
         6,
         |moved, found| {
-            // J^T J and J^T r accumulated per thread, then summed.
-            let (jtj, jtr) = fold_indices(
-                found.len(),
-                || (Matrix6::<f64>::zeros(), Vector6::<f64>::zeros()),
-                |(mut jtj, mut jtr), k| {
-                    let c = &found[k];
-                    let (p, q, n) = (
-                        &moved[c.source],
-                        &target_points[c.target],
-                        &normals[c.target],
-                    );
-                    let r = (p - q).dot(n);
-                    let w = params.kernel.weight(r);
-                    let pxn = p.coords.cross(n);
-                    let j = Vector6::new(pxn.x, pxn.y, pxn.z, n.x, n.y, n.z);
-                    jtj.ger(w, &j, &j, 1.0);
-                    jtr.axpy(w * r, &j, 1.0);
-                    (jtj, jtr)
-                },
-                |(a, b), (c, d)| (a + c, b + d),
-            );
+            let (jtj, jtr) = normal_equations(moved, found, target, normals, params, |p, n| {
+                let pxn = p.coords.cross(n);
+                Vector6::new(pxn.x, pxn.y, pxn.z, n.x, n.y, n.z)
+            });
             let x = solve_normal_equations(jtj, -jtr, "point-to-plane ICP")?;
             let rotation = UnitQuaternion::from_scaled_axis(Vector3::new(x[0], x[1], x[2]));
             Ok(Isometry3::from_parts(
@@ -106,7 +118,6 @@ pub fn icp_point_to_plane_translation(
     params: &IcpParams,
 ) -> GeometryResult<IcpResult> {
     let normals = target_normals(target)?;
-    let target_points = &target.cloud().points;
     run_icp(
         source,
         target,
@@ -114,24 +125,7 @@ pub fn icp_point_to_plane_translation(
         params,
         3,
         |moved, found| {
-            let (ntn, ntr) = fold_indices(
-                found.len(),
-                || (Matrix3::<f64>::zeros(), Vector3::<f64>::zeros()),
-                |(mut ntn, mut ntr), k| {
-                    let c = &found[k];
-                    let (p, q, n) = (
-                        &moved[c.source],
-                        &target_points[c.target],
-                        &normals[c.target],
-                    );
-                    let r = (p - q).dot(n);
-                    let w = params.kernel.weight(r);
-                    ntn.ger(w, n, n, 1.0);
-                    ntr.axpy(w * r, n, 1.0);
-                    (ntn, ntr)
-                },
-                |(a, b), (c, d)| (a + c, b + d),
-            );
+            let (ntn, ntr) = normal_equations(moved, found, target, normals, params, |_, n| *n);
             let t = solve_normal_equations(ntn, -ntr, "point-to-plane translation ICP")?;
             Ok(Isometry3::from_parts(
                 Translation3::from(t),
