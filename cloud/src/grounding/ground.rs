@@ -161,7 +161,6 @@ pub fn demo_metadata(path: &Path) -> Result<DemoMetadata, GroundingError> {
 /// depth and mask are about 1.5 MB).
 const FRAMES_IN_FLIGHT: usize = 4;
 
-/// One object's observed points: (frame, points in the camera frame) per tracked frame.
 /// Whether the object is a part that cannot turn: on a slide joint, or fixed in place.
 fn cannot_turn(object: &ObjectDescription) -> bool {
     matches!(object.joint.as_str(), "slide" | "fixed")
@@ -170,6 +169,7 @@ fn cannot_turn(object: &ObjectDescription) -> bool {
 /// The demonstrator's observed points kept per frame at most (uniformly strided).
 const HAND_POINTS: usize = 1000;
 
+/// One object's observed points: (frame, points in the camera frame) per tracked frame.
 type FrameClouds = Vec<(u64, Vec<Point3<f64>>)>;
 
 /// An object tracked by interaction estimation.
@@ -367,13 +367,13 @@ pub fn ground(
             }
             let t = Instant::now();
             let pixel_stride = params.video.pixel_stride(frame.intrinsics.width);
-            let Some(labels) = frame.mask.as_deref() else {
-                return Err(metadata_error(format!(
-                    "frame {} has no instance mask",
-                    frame.index
-                )));
-            };
             let masked_points = |label: u16| {
+                let Some(labels) = frame.mask.as_deref() else {
+                    return Err(metadata_error(format!(
+                        "frame {} has no instance mask",
+                        frame.index
+                    )));
+                };
                 let options = BackProjectionOptions {
                     stride: pixel_stride,
                     mask: Some(InstanceMask { labels, label }),
