@@ -573,6 +573,10 @@ def main(argv: list[str] | None = None) -> int:
         serve(config, conf, ready=lambda: print(f"ready {args.robot}", flush=True))
     except KeyboardInterrupt:
         pass
+    except zenoh.ZError as e:  # an endpoint taken or malformed: say which, no traceback
+        endpoints = ", ".join(args.listen + args.connect) or "defaults"
+        print(f"fmimic sim serve: cannot open the Zenoh session ({endpoints}): {e}", file=sys.stderr)
+        return 2
     return 0
 
 

@@ -6,6 +6,7 @@ import os
 import socket
 import subprocess
 import sys
+import tempfile
 import time
 
 import cbor2
@@ -25,6 +26,35 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
+def _start_bridge(robot: str, attempts: int = 3) -> tuple[subprocess.Popen, int]:
+    """Starts a Zenoh bridge listening on a free loopback port and waits for its "ready" line.
+
+    The port is free when asked for but another process may take it before the bridge binds it;
+    a bridge that exits before it is ready is retried on a new port, and the last one's stderr
+    names the cause when every attempt fails."""
+    env = dict(os.environ, PYTHONPATH=os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    errors = []
+    for _ in range(attempts):
+        port = _free_port()
+        log = tempfile.TemporaryFile(mode="w+")  # a file, not a pipe: a chatty bridge never blocks
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "fmimic_sim.bridge", "--robot", robot, "--listen", f"tcp/127.0.0.1:{port}"],
+            stdout=subprocess.PIPE, stderr=log, env=env, text=True,
+        )
+        deadline = time.monotonic() + TIMEOUT_S
+        line = ""
+        while time.monotonic() < deadline and not line.startswith("ready") and proc.poll() is None:
+            line = proc.stdout.readline()
+        if line.startswith("ready"):
+            return proc, port
+        if proc.poll() is None:
+            proc.kill()
+        proc.wait(timeout=TIMEOUT_S)
+        log.seek(0)
+        errors.append(f"port {port}: exit {proc.returncode}: {log.read()[-2000:]}")
+    raise RuntimeError(f"bridge {robot} did not become ready:\n" + "\n".join(errors))
+
+
 def _request(rid: int, command) -> bytes:
     return cbor2.dumps({"schema_version": 1, "request_id": rid, "command": command})
 
@@ -36,19 +66,7 @@ def _reply(data: bytes) -> tuple[str, dict]:
 
 @pytest.fixture(scope="module")
 def bridge():
-    port = _free_port()
-    env = dict(os.environ, PYTHONPATH=os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "fmimic_sim.bridge", "--robot", "r_test", "--listen", f"tcp/127.0.0.1:{port}"],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env, text=True,
-    )
-    deadline = time.monotonic() + TIMEOUT_S
-    line = ""
-    while time.monotonic() < deadline and not line.startswith("ready"):
-        line = proc.stdout.readline()
-        if proc.poll() is not None:
-            raise RuntimeError(f"bridge exited: {proc.stderr.read()}")
-    assert line.startswith("ready"), "bridge did not become ready"
+    proc, port = _start_bridge("r_test")
     session = zenoh.open(zenoh_config([], [f"tcp/127.0.0.1:{port}"]))
     key = p.Keys().robot("r_test", "command")
 
@@ -153,16 +171,12 @@ def test_handle_bytes_never_raises_on_hostile_input():
 
 def test_several_bridges_serve_side_by_side():
     """Two bridges on one machine, each its own robot and scene, queried from one session."""
-    ports = [_free_port(), _free_port()]
-    env = dict(os.environ, PYTHONPATH=os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-    procs = [
-        subprocess.Popen([sys.executable, "-m", "fmimic_sim.bridge", "--robot", f"side{i}", "--listen",
-                          f"tcp/127.0.0.1:{port}"], stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, env=env, text=True)
-        for i, port in enumerate(ports)
-    ]
+    procs, ports = [], []
     try:
-        for proc in procs:
-            assert proc.stdout.readline().startswith("ready")
+        for i in range(2):
+            proc, port = _start_bridge(f"side{i}")
+            procs.append(proc)
+            ports.append(port)
         session = zenoh.open(zenoh_config([], [f"tcp/127.0.0.1:{p}" for p in ports]))
         try:
             def call(robot: str, payload: bytes):
@@ -187,6 +201,20 @@ def test_several_bridges_serve_side_by_side():
         for proc in procs:
             proc.terminate()
             proc.wait(timeout=TIMEOUT_S)
+
+
+def test_a_taken_port_is_a_clear_error():
+    """A bridge whose listen endpoint is taken says which, and exits; no traceback."""
+    env = dict(os.environ, PYTHONPATH=os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        endpoint = f"tcp/127.0.0.1:{taken.getsockname()[1]}"
+        done = subprocess.run([sys.executable, "-m", "fmimic_sim.bridge", "--robot", "r_taken", "--listen", endpoint],
+                              capture_output=True, env=env, text=True, timeout=TIMEOUT_S)
+    assert done.returncode == 2, done
+    assert "cannot open the Zenoh session" in done.stderr and endpoint in done.stderr, done.stderr
+    assert "Traceback" not in done.stderr, done.stderr
 
 
 def _stdio_call(proc, payload: bytes) -> tuple[str, dict]:
