@@ -10,11 +10,18 @@ use fmimic_shared::validate::Validate;
 
 /// A seen-variant demo of `task` at 320×240, recorded by the scripted demonstrator.
 fn record(task: &str, seed: u64, fps: f64) -> std::path::PathBuf {
-    let path =
-        std::env::temp_dir().join(format!("fmimic-ground-{}-{task}.mcap", std::process::id()));
+    record_variant(task, "seen", seed, fps)
+}
+
+/// A demo of `task`'s `variant` at 320×240, recorded by the scripted demonstrator.
+fn record_variant(task: &str, variant: &str, seed: u64, fps: f64) -> std::path::PathBuf {
+    let path = std::env::temp_dir().join(format!(
+        "fmimic-ground-{}-{task}-{variant}.mcap",
+        std::process::id()
+    ));
     let request = fmimic::sim::RecordRequest {
         task,
-        variant: "seen",
+        variant,
         seed,
         width: 320,
         height: 240,
@@ -133,6 +140,29 @@ fn grounds_a_pick_and_place_demo() {
     std::fs::write(&cut, b"no recording here").unwrap();
     assert!(ground_offline(&cut).is_err());
     std::fs::remove_file(&cut).ok();
+    std::fs::remove_file(&path).ok();
+}
+
+#[test]
+fn a_mug_whose_handle_no_view_shows_is_tracked_with_it_hidden() {
+    // pick_up_cup unseen, seed 0: the mug's handle faces away from the camera in every frame,
+    // so its body's points fit it turned any way about its axis. Until the free-space test
+    // took in the whole depth image (`SceneDepth`), the track kept the first detection's
+    // handle turned out sideways over the table: 90.1° off. Measured since: 0.1 / 0.2° and
+    // 1.0 / 1.4 mm median / p95.
+    let path = record_variant("pick_up_cup", "unseen", 0, 10.0);
+    let (demo, timings) = ground_offline(&path).unwrap();
+    let e = evaluated(&path, &demo, timings);
+    let cup = &e.objects["cup"];
+    assert!(cup.rotation_deg.count > 10, "{cup:?}");
+    assert!(
+        cup.rotation_deg.median <= 1.5 && cup.rotation_deg.p95 <= 4.0,
+        "{cup:?}"
+    );
+    assert!(
+        cup.translation_mm.median <= 3.0 && cup.translation_mm.p95 <= 8.0,
+        "{cup:?}"
+    );
     std::fs::remove_file(&path).ok();
 }
 

@@ -28,6 +28,7 @@ use super::video_parsing::{
     VideoParser, VideoParsingError, VideoParsingParams, earlier_begin, fixed_objects,
     model_cloud_distance, without_joint_contacts,
 };
+use super::view_consistency::SceneDepth;
 use crate::ingest::{
     ChannelMap, DemoMetadata, FrameReader, IngestError, ObjectDescription, read_demo_metadata,
 };
@@ -168,6 +169,9 @@ fn cannot_turn(object: &ObjectDescription) -> bool {
 
 /// The demonstrator's observed points kept per frame at most (uniformly strided).
 const HAND_POINTS: usize = 1000;
+
+/// The scene's depth is kept in blocks of this many sampled pixels a side.
+const SCENE_BLOCK_SAMPLES: usize = 2;
 
 /// One object's observed points: (frame, points in the camera frame) per tracked frame.
 type FrameClouds = Vec<(u64, Vec<Point3<f64>>)>;
@@ -312,6 +316,9 @@ pub fn ground(
         .map(|(id, _)| *id)
         .filter(|_| candidates.iter().any(|o| cannot_turn(o)));
     let mut hand_clouds: BTreeMap<u64, Vec<Point3<f64>>> = BTreeMap::new();
+    // The whole depth image per tracked frame, coarsely, for the free-space test of parts no
+    // view shows (`ObjectTracker::resolve_near_turns`).
+    let mut scenes: BTreeMap<u64, SceneDepth> = BTreeMap::new();
     let mut frame_times: BTreeMap<u64, f64> = BTreeMap::new();
     let mut gripper_track: BTreeMap<u64, TimedPose> = BTreeMap::new();
     let mut world_from_camera: Option<Isometry3<f64>> = None;
@@ -389,6 +396,14 @@ pub fn ground(
             for (object, cloud) in candidates.iter().zip(&mut clouds) {
                 let points = masked_points(object.mask_id)?;
                 cloud.push((frame.index, strided(points, params.tracker.max_icp_points)));
+            }
+            if let Some(scene) = SceneDepth::new(
+                &frame.intrinsics,
+                frame.depth.as_image(),
+                SCENE_BLOCK_SAMPLES * pixel_stride,
+                pixel_stride,
+            ) {
+                scenes.insert(frame.index, scene);
             }
             if let Some(id) = hand_mask_id {
                 let points = masked_points(id)?;
@@ -477,7 +492,7 @@ pub fn ground(
                     track.push((*frame, e));
                 }
             }
-            tracker.resolve_near_turns(&clouds[i], &mut track);
+            tracker.resolve_near_turns(&clouds[i], &scenes, &mut track);
             // A part on a slide joint, or fixed, never turns (a static camera without poses).
             if cannot_turn(candidates[i]) {
                 tracker.hold_orientation(&clouds[i], &hand_clouds, &mut track, |frame| {

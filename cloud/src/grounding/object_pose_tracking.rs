@@ -15,7 +15,7 @@ use nalgebra::{Isometry3, Point3, Quaternion, Unit, UnitQuaternion, Vector3, Vec
 
 use super::object_model::ObjectModel;
 use super::object_symmetry::ObjectSymmetry;
-use super::view_consistency::{ViewConsistency, back_facing_fraction};
+use super::view_consistency::{SceneDepth, ViewConsistency, back_facing_fraction};
 
 /// Parameters of the tracker; the voxel size follows the object's size unless set.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -329,11 +329,12 @@ impl ObjectTracker {
     /// The free-space check of a view: rays binned at two voxels, a depth margin of two voxels
     /// (at least 8 mm, above the sensor's depth noise).
     fn view_of(&self, points_in_camera: &[Point3<f64>]) -> Option<ViewConsistency> {
-        ViewConsistency::new(
-            points_in_camera,
-            2.0 * self.voxel_m,
-            (2.0 * self.voxel_m).max(VIEW_MARGIN_MIN_M),
-        )
+        ViewConsistency::new(points_in_camera, 2.0 * self.voxel_m, self.view_margin_m())
+    }
+
+    /// The depth tolerance of the free-space checks, metres.
+    fn view_margin_m(&self) -> f64 {
+        (2.0 * self.voxel_m).max(VIEW_MARGIN_MIN_M)
     }
 
     /// How well an estimate explains the view: its fitness, less its inlier RMSE in voxels,
@@ -896,11 +897,13 @@ const NEAR_TURN_FRAME_MARGIN: f64 = 0.002;
 impl ObjectTracker {
     /// How well a pose explains one view, for the choice among near-symmetric copies: the
     /// share of the view (strided) within half a voxel of the model, less the share of the
-    /// model it would hide from the camera.
+    /// view it would hide from the camera, less the share of the model that would stand in
+    /// front of the rest of the scene (`scene`, the frame's whole depth image).
     fn view_score(
         &self,
         sample: &[Point3<f64>],
         view: Option<&ViewConsistency>,
+        scene: Option<&SceneDepth>,
         camera_from_object: &Isometry3<f64>,
     ) -> f64 {
         if sample.is_empty() {
@@ -921,7 +924,14 @@ impl ObjectTracker {
         let hidden = view.map_or(0.0, |v| {
             v.violation(&self.model_down.points, camera_from_object)
         });
-        inliers as f64 / sample.len() as f64 - hidden
+        let in_front = scene.map_or(0.0, |s| {
+            s.violation(
+                &self.model_down.points,
+                camera_from_object,
+                self.view_margin_m(),
+            )
+        });
+        inliers as f64 / sample.len() as f64 - hidden - in_front
     }
 
     /// The choice among the model's near symmetries (`ObjectSymmetry::near_turns`) over the
@@ -931,11 +941,14 @@ impl ObjectTracker {
     /// same near turn: the object is rigid) is scored on every tracked view, and a copy that
     /// explains the views better by [`NEAR_TURN_MARGIN`] on average, and in more frames than
     /// not, replaces the track, each turned pose refined by ICP on its view. `clouds` are the
-    /// observed points per frame, as tracked.
+    /// observed points per frame, as tracked; `scenes` the frames' whole depth images, where
+    /// known: the object's own points cannot place a part no view shows (a mug's handle
+    /// turned away), but the rest of the image rules out every copy that would show it.
     /// Returns the turn applied, if any.
     pub fn resolve_near_turns(
         &self,
         clouds: &[(u64, Vec<Point3<f64>>)],
+        scenes: &std::collections::BTreeMap<u64, SceneDepth>,
         track: &mut [(u64, PoseEstimate)],
     ) -> Option<Isometry3<f64>> {
         let turns = &self.symmetry.near_turns;
@@ -951,12 +964,13 @@ impl ObjectTracker {
                 // The frame's sample and free-space bins, shared by every copy scored on it.
                 let sample = strided(points, VIEW_SAMPLE_POINTS);
                 let view = self.view_of(points);
+                let scene = scenes.get(frame);
                 let pose = e.camera_from_object;
                 Some((
-                    self.view_score(&sample, view.as_ref(), &pose),
+                    self.view_score(&sample, view.as_ref(), scene, &pose),
                     turns
                         .iter()
-                        .map(|t| self.view_score(&sample, view.as_ref(), &(pose * t)))
+                        .map(|t| self.view_score(&sample, view.as_ref(), scene, &(pose * t)))
                         .collect(),
                 ))
             })
@@ -1373,6 +1387,7 @@ pub fn downsample(points: &[Point3<f64>], voxel_m: f64) -> Result<Vec<Point3<f64
 mod tests {
     use super::*;
     use crate::ingest::{ObjectDescription, ObjectPiece, PieceShape};
+    use fmimic_shared::geometry::DepthImage;
     use nalgebra::{Translation3, UnitQuaternion, Vector3};
     use std::collections::BTreeMap;
 
@@ -1486,7 +1501,11 @@ mod tests {
         // A track on the quarter-turned copy of every pose: the block is seen where the copy
         // has none.
         let mut track = track_of(truths.iter().map(|t| t * quarter).collect());
-        assert!(tracker.resolve_near_turns(&clouds, &mut track).is_some());
+        assert!(
+            tracker
+                .resolve_near_turns(&clouds, &Default::default(), &mut track)
+                .is_some()
+        );
         // Turned back, then refined on each view (ICP against the model's samples: within a
         // tenth of a millimetre of the truth).
         for ((_, e), truth) in track.iter().zip(&truths) {
@@ -1501,7 +1520,11 @@ mod tests {
         let slide = Isometry3::translation(0.003, -0.002, 0.0);
         let inverse = quarter.inverse();
         let mut off = track_of(truths.iter().map(|t| t * slide * inverse).collect());
-        assert!(tracker.resolve_near_turns(&clouds, &mut off).is_some());
+        assert!(
+            tracker
+                .resolve_near_turns(&clouds, &Default::default(), &mut off)
+                .is_some()
+        );
         for ((_, e), truth) in off.iter().zip(&truths) {
             let error = pose_error(&model, &e.camera_from_object, truth).unwrap();
             assert!(
@@ -1511,12 +1534,235 @@ mod tests {
         }
         // A right track is kept.
         let mut right = track_of(truths.clone());
-        assert!(tracker.resolve_near_turns(&clouds, &mut right).is_none());
+        assert!(
+            tracker
+                .resolve_near_turns(&clouds, &Default::default(), &mut right)
+                .is_none()
+        );
         assert!(
             right
                 .iter()
                 .zip(&truths)
                 .all(|((_, e), t)| e.camera_from_object == *t)
+        );
+    }
+
+    /// A test scene's solid: a z-axis cylinder (radius, half height) or a box (half extents),
+    /// about a centre in the object frame.
+    enum Solid {
+        Cylinder(Vector3<f64>, f64, f64),
+        Box(Vector3<f64>, Vector3<f64>),
+    }
+
+    impl Solid {
+        /// The nearest positive ray parameter of `origin + t · direction` on the solid.
+        fn hit(&self, origin: &Point3<f64>, direction: &Vector3<f64>) -> Option<f64> {
+            match self {
+                Solid::Box(centre, half) => {
+                    let (mut near, mut far) = (f64::NEG_INFINITY, f64::INFINITY);
+                    for i in 0..3 {
+                        let o = origin[i] - centre[i];
+                        if direction[i].abs() < 1e-12 {
+                            if o.abs() > half[i] {
+                                return None;
+                            }
+                            continue;
+                        }
+                        let (a, b) = ((-half[i] - o) / direction[i], (half[i] - o) / direction[i]);
+                        near = near.max(a.min(b));
+                        far = far.min(a.max(b));
+                    }
+                    (near <= far && near > 0.0).then_some(near)
+                }
+                Solid::Cylinder(centre, radius, half_height) => {
+                    let o = origin - centre;
+                    let (d, r2) = (direction, radius * radius);
+                    let within_height = |t: f64| (o.z + t * d.z).abs() <= *half_height;
+                    let within_radius =
+                        |t: f64| (o.x + t * d.x).powi(2) + (o.y + t * d.y).powi(2) <= r2;
+                    let (a, b) = (d.x * d.x + d.y * d.y, o.x * d.x + o.y * d.y);
+                    let c = o.x * o.x + o.y * o.y - r2;
+                    let side = (a > 1e-12 && b * b - a * c >= 0.0)
+                        .then(|| (-b - (b * b - a * c).sqrt()) / a)
+                        .filter(|t| *t > 0.0 && within_height(*t));
+                    let caps = [-*half_height, *half_height]
+                        .into_iter()
+                        .filter(|_| d.z.abs() > 1e-12)
+                        .map(|z| (z - o.z) / d.z)
+                        .filter(|t| *t > 0.0 && within_radius(*t));
+                    side.into_iter().chain(caps).min_by(f64::total_cmp)
+                }
+            }
+        }
+    }
+
+    /// A mug: a solid cylinder (radius 2.5 cm, 11 cm tall) with a 1 × 1.5 × 4 cm handle on its
+    /// +y side, nearer its top; its near turns about z keep all but the handle.
+    fn mug() -> (ObjectModel, Vec<Solid>) {
+        let (body, handle) = (
+            (Vector3::new(0.0, 0.0, 0.055), 0.025, 0.055),
+            (
+                Vector3::new(0.0, 0.0325, 0.07),
+                Vector3::new(0.005, 0.0075, 0.02),
+            ),
+        );
+        let model = ObjectModel::from_description(&ObjectDescription {
+            name: "mug".into(),
+            mask_id: 1,
+            joint: "free".into(),
+            parent: String::new(),
+            pieces: vec![
+                ObjectPiece {
+                    shape: PieceShape::Cylinder {
+                        radius: body.1,
+                        half_height: body.2,
+                    },
+                    object_from_piece: Isometry3::translation(body.0.x, body.0.y, body.0.z),
+                    collides: true,
+                },
+                ObjectPiece {
+                    shape: PieceShape::Box {
+                        half_extents: handle.1,
+                    },
+                    object_from_piece: Isometry3::translation(handle.0.x, handle.0.y, handle.0.z),
+                    collides: true,
+                },
+            ],
+        })
+        .unwrap();
+        let solids = vec![
+            Solid::Cylinder(body.0, body.1, body.2),
+            Solid::Box(handle.0, handle.1),
+        ];
+        (model, solids)
+    }
+
+    /// Ray casting of solids (object frame) standing on the floor (the world's z = 0) into a
+    /// depth image: the depth per pixel, and the points (camera frame) of the pixels where a
+    /// solid is nearer than the floor, with the index of the solid each lies on.
+    fn render_on_floor(
+        intrinsics: &fmimic_shared::geometry::PinholeIntrinsics,
+        solids: &[Solid],
+        camera_from_object: &Isometry3<f64>,
+        camera_from_world: &Isometry3<f64>,
+    ) -> (Vec<f32>, Vec<(Point3<f64>, usize)>) {
+        let object_from_camera = camera_from_object.inverse();
+        let world_from_camera = camera_from_world.inverse();
+        let eye_in_object = object_from_camera * Point3::origin();
+        let eye_in_world = world_from_camera * Point3::origin();
+        let mut depth = vec![0.0f32; intrinsics.width * intrinsics.height];
+        let mut points = Vec::new();
+        for v in 0..intrinsics.height {
+            for u in 0..intrinsics.width {
+                // The ray's direction with unit depth: a hit at parameter t has depth t.
+                let ray = Vector3::new(
+                    (u as f64 - intrinsics.cx) / intrinsics.fx,
+                    (v as f64 - intrinsics.cy) / intrinsics.fy,
+                    1.0,
+                );
+                let in_world = world_from_camera.rotation * ray;
+                let floor = (in_world.z < 0.0).then(|| -eye_in_world.z / in_world.z);
+                let in_object = object_from_camera.rotation * ray;
+                let object = solids
+                    .iter()
+                    .enumerate()
+                    .filter_map(|(i, s)| s.hit(&eye_in_object, &in_object).map(|t| (t, i)))
+                    .min_by(|a, b| a.0.total_cmp(&b.0));
+                let t = match (object, floor) {
+                    (Some((t, i)), f) if f.is_none_or(|f| t < f) => {
+                        points.push((Point3::from(ray * t), i));
+                        t
+                    }
+                    (_, f) => f.unwrap_or(0.0),
+                };
+                depth[v * intrinsics.width + u] = t as f32;
+            }
+        }
+        (depth, points)
+    }
+
+    #[test]
+    fn a_part_no_view_shows_is_placed_where_the_rest_of_the_image_allows() {
+        let (model, solids) = mug();
+        let tracker = ObjectTracker::new(model.clone(), TrackerParams::default()).unwrap();
+        // The widest near turn about the axis (60°: the handle then sticks out sideways).
+        let turn = tracker
+            .symmetry()
+            .near_turns
+            .iter()
+            .filter(|t| t.rotation.axis().is_some_and(|a| a.z.abs() > 0.999))
+            .max_by(|a, b| a.rotation.angle().total_cmp(&b.rotation.angle()))
+            .copied()
+            .unwrap_or_else(|| panic!("no near turn: {:?}", tracker.symmetry()));
+        assert!(turn.rotation.angle() > 1.0, "{turn:?}");
+        let intrinsics =
+            fmimic_shared::geometry::PinholeIntrinsics::new(400.0, 400.0, 160.0, 120.0, 320, 240)
+                .unwrap();
+        let camera_from_world = camera_from_world();
+        // The handle faces away from the camera (+y) in every frame, turned at most 6°.
+        let truths: Vec<Isometry3<f64>> = (0..6)
+            .map(|k| {
+                camera_from_world
+                    * Isometry3::new(
+                        Vector3::new(0.004 * k as f64, 0.05, 0.0),
+                        Vector3::z() * (-0.1 + 0.02 * k as f64),
+                    )
+            })
+            .collect();
+        let mut clouds: Vec<(u64, Vec<Point3<f64>>)> = Vec::new();
+        let mut scenes = BTreeMap::new();
+        for (k, truth) in truths.iter().enumerate() {
+            let (depth, points) = render_on_floor(&intrinsics, &solids, truth, &camera_from_world);
+            // No view shows the handle.
+            assert!(points.len() > 500 && points.iter().all(|(_, solid)| *solid == 0));
+            clouds.push((k as u64, points.into_iter().map(|(p, _)| p).collect()));
+            let depth = DepthImage::Metres(&depth);
+            scenes.insert(k as u64, SceneDepth::new(&intrinsics, depth, 2, 1).unwrap());
+        }
+        let track_of = |poses: Vec<Isometry3<f64>>| -> Vec<(u64, PoseEstimate)> {
+            poses
+                .into_iter()
+                .enumerate()
+                .map(|(k, p)| {
+                    let e = PoseEstimate {
+                        camera_from_object: p,
+                        fitness: 1.0,
+                        inlier_rmse_m: 0.0,
+                        observed_points: clouds[k].1.len(),
+                    };
+                    (k as u64, e)
+                })
+                .collect()
+        };
+        // A track with the handle turned out sideways: the body's points cannot tell …
+        let mut track = track_of(truths.iter().map(|t| t * turn).collect());
+        let none = BTreeMap::new();
+        assert!(
+            tracker
+                .resolve_near_turns(&clouds, &none, &mut track)
+                .is_none()
+        );
+        // … but the camera saw the floor where the handle would stand.
+        assert!(
+            tracker
+                .resolve_near_turns(&clouds, &scenes, &mut track)
+                .is_some()
+        );
+        // Turned back, then refined on the body's points, which do not fix the turn about the
+        // axis: every turn that keeps the handle hidden explains the views (2° off seen).
+        for ((_, e), truth) in track.iter().zip(&truths) {
+            let error = pose_error(&model, &e.camera_from_object, truth).unwrap();
+            assert!(
+                error.translation_m < 1e-3 && error.rotation_rad < 5f64.to_radians(),
+                "{error:?}"
+            );
+        }
+        // The right track is kept.
+        let mut right = track_of(truths.clone());
+        assert!(
+            tracker
+                .resolve_near_turns(&clouds, &scenes, &mut right)
+                .is_none()
         );
     }
 

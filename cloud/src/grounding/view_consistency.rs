@@ -16,10 +16,15 @@
 //! origin, looking down +z); per bin the nearest observed depth is compared with the nearest
 //! model depth under the hypothesis. Occluders (a hand, another object) only remove observed
 //! points, never move them farther, so a partly hidden object is not penalised.
+//!
+//! The object's own view says nothing about where the object is not: a mug whose handle no
+//! view shows fits its body's points with the handle anywhere around it. [`SceneDepth`] keeps
+//! the whole depth image, coarsely: a handle turned out sideways would stand in front of the
+//! table the camera saw there.
 
 use std::collections::HashMap;
 
-use fmimic_shared::geometry::RegistrationTarget;
+use fmimic_shared::geometry::{DepthImage, PinholeIntrinsics, RegistrationTarget};
 use nalgebra::{Isometry3, Point3};
 
 /// Observed depth per viewing-ray bin, built once per view.
@@ -152,6 +157,110 @@ pub fn back_facing_fraction(
     }
 }
 
+/// The nearest observed depth of a whole depth image per block of pixels, each block's value
+/// the minimum over it and its 8 neighbours: a model point may stand anywhere behind what the
+/// camera saw, never in front of it. Pixels without depth constrain nothing, and nor do the
+/// blocks next to them.
+#[derive(Debug, Clone)]
+pub struct SceneDepth {
+    intrinsics: PinholeIntrinsics,
+    /// Block side, pixels.
+    block: usize,
+    columns: usize,
+    rows: usize,
+    /// Nearest depth per block (metres, row-major); 0 where nothing is known.
+    nearest: Vec<f32>,
+}
+
+impl SceneDepth {
+    /// Blocks of `block` pixels (≥ 1) of a `width × height` depth image, from every
+    /// `stride`-th pixel of every `stride`-th row (≥ 1). `None` for a buffer that does not
+    /// match the intrinsics.
+    pub fn new(
+        intrinsics: &PinholeIntrinsics,
+        depth: DepthImage<'_>,
+        block: usize,
+        stride: usize,
+    ) -> Option<Self> {
+        let (width, height) = (intrinsics.width, intrinsics.height);
+        let len = match depth {
+            DepthImage::Millimetres(d) => d.len(),
+            DepthImage::Metres(d) => d.len(),
+        };
+        if block == 0 || stride == 0 || width == 0 || height == 0 || len != width * height {
+            return None;
+        }
+        let (columns, rows) = (width.div_ceil(block), height.div_ceil(block));
+        // Per block: its nearest valid depth; NaN once a pixel lacks depth (unknown).
+        let mut own = vec![f32::INFINITY; columns * rows];
+        for v in (0..height).step_by(stride) {
+            for u in (0..width).step_by(stride) {
+                let z = match depth {
+                    DepthImage::Millimetres(d) => f32::from(d[v * width + u]) * 1e-3,
+                    DepthImage::Metres(d) => d[v * width + u],
+                };
+                let cell = &mut own[(v / block) * columns + u / block];
+                if !(z.is_finite() && z > 0.0) {
+                    *cell = f32::NAN;
+                } else if !cell.is_nan() {
+                    *cell = cell.min(z);
+                }
+            }
+        }
+        let nearest = (0..rows * columns)
+            .map(|i| {
+                let (r, c) = (i / columns, i % columns);
+                let mut z = f32::INFINITY;
+                for rr in r.saturating_sub(1)..(r + 2).min(rows) {
+                    for cc in c.saturating_sub(1)..(c + 2).min(columns) {
+                        let o = own[rr * columns + cc];
+                        if o.is_nan() {
+                            return 0.0;
+                        }
+                        z = z.min(o);
+                    }
+                }
+                if z.is_finite() { z } else { 0.0 }
+            })
+            .collect();
+        Some(Self {
+            intrinsics: *intrinsics,
+            block,
+            columns,
+            rows,
+            nearest,
+        })
+    }
+
+    /// Fraction of `points_in_object`, posed by `camera_from_object`, that stand in front of
+    /// the nearest depth observed around their pixel by more than `margin_m`: 0 for a pose the
+    /// image allows, toward 1 for one the camera would have seen standing in front of the
+    /// scene. Points outside the image or behind the camera count as allowed.
+    pub fn violation(
+        &self,
+        points_in_object: &[Point3<f64>],
+        camera_from_object: &Isometry3<f64>,
+        margin_m: f64,
+    ) -> f64 {
+        if points_in_object.is_empty() {
+            return 0.0;
+        }
+        let in_front = points_in_object
+            .iter()
+            .filter(|p| {
+                let q = camera_from_object * **p;
+                self.intrinsics.pixel_of(&q).is_some_and(|(u, v)| {
+                    let (c, r) = (u / self.block, v / self.block);
+                    c < self.columns
+                        && r < self.rows
+                        && q.z < f64::from(self.nearest[r * self.columns + c]) - margin_m
+                })
+            })
+            .count();
+        in_front as f64 / points_in_object.len() as f64
+    }
+}
+
 fn key_of(p: &Point3<f64>, bin: f64) -> Option<(i64, i64)> {
     if p.z.is_nan() || p.z <= 1e-6 || !p.x.is_finite() || !p.y.is_finite() {
         return None;
@@ -238,6 +347,75 @@ mod tests {
             0.001,
         );
         assert_eq!(shifted, 1.0);
+    }
+
+    /// A 64×48 camera (f = 50 px) over a floor 1 m away, with a box 0.1 m nearer in the
+    /// middle 16×16 pixels and a hole without depth at the top left.
+    fn floor_with_a_box() -> (PinholeIntrinsics, Vec<f32>) {
+        let intrinsics = PinholeIntrinsics::new(50.0, 50.0, 32.0, 24.0, 64, 48).unwrap();
+        let mut depth = vec![1.0f32; 64 * 48];
+        for v in 16..32 {
+            for u in 24..40 {
+                depth[v * 64 + u] = 0.9;
+            }
+        }
+        for v in 0..8 {
+            for u in 0..8 {
+                depth[v * 64 + u] = f32::NAN;
+            }
+        }
+        (intrinsics, depth)
+    }
+
+    #[test]
+    fn a_part_in_front_of_the_scene_is_seen_to_be_absent() {
+        let (intrinsics, depth) = floor_with_a_box();
+        let scene = SceneDepth::new(&intrinsics, DepthImage::Metres(&depth), 2, 1).unwrap();
+        // A point on the box's face, and one behind the box: both allowed.
+        let at = |x: f64, y: f64, z: f64| Isometry3::translation(x, y, z);
+        let origin = [Point3::origin()];
+        assert_eq!(scene.violation(&origin, &at(0.0, 0.0, 0.9), 0.008), 0.0);
+        assert_eq!(scene.violation(&origin, &at(0.0, 0.0, 0.95), 0.008), 0.0);
+        // In front of the floor beside the box (pixel (52, 24)): the camera would have seen it.
+        assert_eq!(scene.violation(&origin, &at(0.4, 0.0, 0.9), 0.008), 1.0);
+        // Within the margin of the floor: allowed.
+        assert_eq!(scene.violation(&origin, &at(0.4, 0.0, 0.995), 0.008), 0.0);
+        // Where nothing was measured (the hole, and the block beside it) or outside the
+        // image: allowed.
+        let hole = at(-0.29, -0.21, 0.5); // pixel (3, 3)
+        assert_eq!(
+            intrinsics.pixel_of(&(hole * Point3::origin())),
+            Some((3, 3))
+        );
+        assert_eq!(scene.violation(&origin, &hole, 0.008), 0.0);
+        assert_eq!(scene.violation(&origin, &at(5.0, 0.0, 0.5), 0.008), 0.0);
+        // Half of a pair: the share of the points.
+        let pair = [Point3::origin(), Point3::new(0.4, 0.0, 0.0)];
+        assert_eq!(scene.violation(&pair, &at(0.0, 0.0, 0.9), 0.008), 0.5);
+        // A mismatched buffer has no scene.
+        assert!(SceneDepth::new(&intrinsics, DepthImage::Metres(&depth[1..]), 2, 1).is_none());
+        assert!(SceneDepth::new(&intrinsics, DepthImage::Millimetres(&[]), 2, 1).is_none());
+    }
+
+    #[test]
+    fn the_scene_allows_a_point_next_to_a_nearer_edge() {
+        // A point just off the box's edge (pixel (41, 24), a block beyond it) sits in front
+        // of the floor, but the blocks take their neighbours' nearest depth: a pose a pixel or
+        // two off is not ruled out. Two blocks off, it is.
+        let (intrinsics, depth) = floor_with_a_box();
+        let scene = SceneDepth::new(&intrinsics, DepthImage::Metres(&depth), 2, 1).unwrap();
+        let at_pixel = |u: f64| Isometry3::translation((u - 32.0) / 50.0 * 0.95, 0.0, 0.95);
+        let origin = [Point3::origin()];
+        assert_eq!(scene.violation(&origin, &at_pixel(41.0), 0.008), 0.0);
+        assert_eq!(scene.violation(&origin, &at_pixel(45.0), 0.008), 1.0);
+        // Millimetre depth reads the same.
+        let mm: Vec<u16> = depth
+            .iter()
+            .map(|z| if z.is_nan() { 0 } else { (z * 1000.0) as u16 })
+            .collect();
+        let scene = SceneDepth::new(&intrinsics, DepthImage::Millimetres(&mm), 2, 1).unwrap();
+        assert_eq!(scene.violation(&origin, &at_pixel(41.0), 0.008), 0.0);
+        assert_eq!(scene.violation(&origin, &at_pixel(45.0), 0.008), 1.0);
     }
 
     #[test]
