@@ -1453,6 +1453,28 @@ mod tests {
         .unwrap()
     }
 
+    /// A track of `poses` on frames 0, 1, … with the points of `clouds`, fully supported
+    /// (fitness 1) at an inlier RMSE of `inlier_rmse_m`.
+    fn exact_track(
+        poses: impl IntoIterator<Item = Isometry3<f64>>,
+        clouds: &[(u64, Vec<Point3<f64>>)],
+        inlier_rmse_m: f64,
+    ) -> Vec<(u64, PoseEstimate)> {
+        poses
+            .into_iter()
+            .enumerate()
+            .map(|(k, camera_from_object)| {
+                let e = PoseEstimate {
+                    camera_from_object,
+                    fitness: 1.0,
+                    inlier_rmse_m,
+                    observed_points: clouds[k].1.len(),
+                };
+                (k as u64, e)
+            })
+            .collect()
+    }
+
     #[test]
     fn a_track_on_a_near_symmetric_copy_is_turned_back_when_the_views_tell() {
         let model = slab_with_a_block();
@@ -1481,26 +1503,9 @@ mod tests {
             .enumerate()
             .map(|(k, t)| (k as u64, view(&model, t)))
             .collect();
-        let track_of = |poses: Vec<Isometry3<f64>>| -> Vec<(u64, PoseEstimate)> {
-            poses
-                .into_iter()
-                .enumerate()
-                .map(|(k, p)| {
-                    (
-                        k as u64,
-                        PoseEstimate {
-                            camera_from_object: p,
-                            fitness: 1.0,
-                            inlier_rmse_m: 0.0,
-                            observed_points: clouds[k].1.len(),
-                        },
-                    )
-                })
-                .collect()
-        };
         // A track on the quarter-turned copy of every pose: the block is seen where the copy
         // has none.
-        let mut track = track_of(truths.iter().map(|t| t * quarter).collect());
+        let mut track = exact_track(truths.iter().map(|t| t * quarter), &clouds, 0.0);
         assert!(
             tracker
                 .resolve_near_turns(&clouds, &Default::default(), &mut track)
@@ -1519,7 +1524,7 @@ mod tests {
         // good as the symmetry test's tolerance) is refined onto the views.
         let slide = Isometry3::translation(0.003, -0.002, 0.0);
         let inverse = quarter.inverse();
-        let mut off = track_of(truths.iter().map(|t| t * slide * inverse).collect());
+        let mut off = exact_track(truths.iter().map(|t| t * slide * inverse), &clouds, 0.0);
         assert!(
             tracker
                 .resolve_near_turns(&clouds, &Default::default(), &mut off)
@@ -1533,7 +1538,7 @@ mod tests {
             );
         }
         // A right track is kept.
-        let mut right = track_of(truths.clone());
+        let mut right = exact_track(truths.iter().copied(), &clouds, 0.0);
         assert!(
             tracker
                 .resolve_near_turns(&clouds, &Default::default(), &mut right)
@@ -1719,23 +1724,8 @@ mod tests {
             let depth = DepthImage::Metres(&depth);
             scenes.insert(k as u64, SceneDepth::new(&intrinsics, depth, 2, 1).unwrap());
         }
-        let track_of = |poses: Vec<Isometry3<f64>>| -> Vec<(u64, PoseEstimate)> {
-            poses
-                .into_iter()
-                .enumerate()
-                .map(|(k, p)| {
-                    let e = PoseEstimate {
-                        camera_from_object: p,
-                        fitness: 1.0,
-                        inlier_rmse_m: 0.0,
-                        observed_points: clouds[k].1.len(),
-                    };
-                    (k as u64, e)
-                })
-                .collect()
-        };
         // A track with the handle turned out sideways: the body's points cannot tell …
-        let mut track = track_of(truths.iter().map(|t| t * turn).collect());
+        let mut track = exact_track(truths.iter().map(|t| t * turn), &clouds, 0.0);
         let none = BTreeMap::new();
         assert!(
             tracker
@@ -1758,7 +1748,7 @@ mod tests {
             );
         }
         // The right track is kept.
-        let mut right = track_of(truths.clone());
+        let mut right = exact_track(truths.iter().copied(), &clouds, 0.0);
         assert!(
             tracker
                 .resolve_near_turns(&clouds, &scenes, &mut right)
@@ -1966,20 +1956,11 @@ mod tests {
             .map(|k| (k, fingertip.iter().map(|p| pressed * p).collect()))
             .collect();
         // Frame 6 tracked at rest: its strip fits the bottom of the sides there.
-        let track: Vec<(u64, PoseEstimate)> = truth
+        let poses = truth
             .iter()
             .enumerate()
-            .map(|(k, t)| {
-                let pose = if k == 6 { rest } else { *t };
-                let e = PoseEstimate {
-                    camera_from_object: pose,
-                    fitness: 1.0,
-                    inlier_rmse_m: 0.001,
-                    observed_points: clouds[k].1.len(),
-                };
-                (k as u64, e)
-            })
-            .collect();
+            .map(|(k, t)| if k == 6 { rest } else { *t });
+        let track = exact_track(poses, &clouds, 0.001);
         let error_at_6 = |track: &[(u64, PoseEstimate)]| {
             pose_error(&cap, &track[6].1.camera_from_object, &pressed)
                 .unwrap()

@@ -193,32 +193,45 @@ impl SceneDepth {
         let (columns, rows) = (width.div_ceil(block), height.div_ceil(block));
         // Per block: its nearest valid depth; NaN once a pixel lacks depth (unknown).
         let mut own = vec![f32::INFINITY; columns * rows];
-        for v in (0..height).step_by(stride) {
-            for u in (0..width).step_by(stride) {
-                let z = match depth {
-                    DepthImage::Millimetres(d) => f32::from(d[v * width + u]) * 1e-3,
-                    DepthImage::Metres(d) => d[v * width + u],
-                };
-                let cell = &mut own[(v / block) * columns + u / block];
-                if !(z.is_finite() && z > 0.0) {
-                    *cell = f32::NAN;
-                } else if !cell.is_nan() {
-                    *cell = cell.min(z);
+        match depth {
+            DepthImage::Millimetres(d) => {
+                nearest_per_block(d, width, block, stride, &mut own, |mm| f32::from(mm) * 1e-3)
+            }
+            DepthImage::Metres(d) => nearest_per_block(d, width, block, stride, &mut own, |m| m),
+        }
+        // Each block's minimum over itself and its 8 neighbours, one axis at a time; an unknown
+        // block (NaN) makes its neighbours unknown too, and unknown or empty constrains
+        // nothing (0).
+        let nearer = |a: f32, b: f32| {
+            if a.is_nan() || b.is_nan() {
+                f32::NAN
+            } else {
+                a.min(b)
+            }
+        };
+        let mut across = own.clone();
+        for r in 0..rows {
+            for c in 0..columns {
+                let i = r * columns + c;
+                let mut z = own[i];
+                if c > 0 {
+                    z = nearer(z, own[i - 1]);
                 }
+                if c + 1 < columns {
+                    z = nearer(z, own[i + 1]);
+                }
+                across[i] = z;
             }
         }
         let nearest = (0..rows * columns)
             .map(|i| {
-                let (r, c) = (i / columns, i % columns);
-                let mut z = f32::INFINITY;
-                for rr in r.saturating_sub(1)..(r + 2).min(rows) {
-                    for cc in c.saturating_sub(1)..(c + 2).min(columns) {
-                        let o = own[rr * columns + cc];
-                        if o.is_nan() {
-                            return 0.0;
-                        }
-                        z = z.min(o);
-                    }
+                let r = i / columns;
+                let mut z = across[i];
+                if r > 0 {
+                    z = nearer(z, across[i - columns]);
+                }
+                if r + 1 < rows {
+                    z = nearer(z, across[i + columns]);
                 }
                 if z.is_finite() { z } else { 0.0 }
             })
@@ -258,6 +271,32 @@ impl SceneDepth {
             })
             .count();
         in_front as f64 / points_in_object.len() as f64
+    }
+}
+
+/// The nearest depth of every `stride`-th pixel of every `stride`-th row of `depth` (row-major,
+/// `width` a row) into its block of `block` pixels in `cells` (row-major, the blocks of a row
+/// together); a pixel without depth makes its block NaN.
+fn nearest_per_block<T: Copy>(
+    depth: &[T],
+    width: usize,
+    block: usize,
+    stride: usize,
+    cells: &mut [f32],
+    metres: impl Fn(T) -> f32,
+) {
+    let columns = width.div_ceil(block);
+    for (v, row) in depth.chunks_exact(width).enumerate().step_by(stride) {
+        let cells = &mut cells[(v / block) * columns..][..columns];
+        for (u, &raw) in row.iter().enumerate().step_by(stride) {
+            let z = metres(raw);
+            let cell = &mut cells[u / block];
+            if !(z.is_finite() && z > 0.0) {
+                *cell = f32::NAN;
+            } else if !cell.is_nan() {
+                *cell = cell.min(z);
+            }
+        }
     }
 }
 
