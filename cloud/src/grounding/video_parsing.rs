@@ -650,26 +650,31 @@ impl VideoParser {
             .as_deref()
             .ok_or(VideoParsingError::NoMask { frame: frame.index })?;
         let depth = frame.depth.as_image();
-        let mut clouds = Vec::with_capacity(self.entities.len());
-        for (mask_id, _) in &self.entities {
+        // An entity's cloud from its mask, back-projected on every `stride`-th pixel.
+        let cloud_of = |mask_id: u16, stride: usize| -> Result<PointCloud, VideoParsingError> {
             let options = BackProjectionOptions {
-                stride: self.params.pixel_stride(frame.intrinsics.width),
+                stride,
                 mask: Some(InstanceMask {
                     labels: mask,
-                    label: *mask_id,
+                    label: mask_id,
                 }),
             };
             let points = back_project_depth(&frame.intrinsics, depth, &options)
                 .map_err(geometry)?
                 .points_in_camera;
-            let cloud = if points.len() < self.params.min_points {
-                PointCloud::default()
+            if points.len() < self.params.min_points {
+                Ok(PointCloud::default())
             } else {
                 voxel_downsample(&PointCloud::new(points), self.params.voxel_size_m)
-                    .map_err(geometry)?
-            };
-            clouds.push(cloud);
-        }
+                    .map_err(geometry)
+            }
+        };
+        let stride = self.params.pixel_stride(frame.intrinsics.width);
+        let clouds = self
+            .entities
+            .iter()
+            .map(|(mask_id, _)| cloud_of(*mask_id, stride))
+            .collect::<Result<Vec<_>, _>>()?;
         let extents_m = clouds
             .iter()
             .map(|c| c.bounds().map_or(0.0, |(lo, hi)| (hi - lo).norm()))
@@ -679,19 +684,51 @@ impl VideoParser {
             .map(|c| (!c.is_empty()).then(|| KdTree3::new(&c.points)).transpose())
             .collect::<Result<Vec<_>, _>>()
             .map_err(geometry)?;
-        let distances_m = self
+        // Query the smaller cloud against the larger one's tree.
+        let pair_distance = |clouds: &[PointCloud], trees: &[Option<KdTree3>], pair: &Pair| {
+            let (tree, query) = if clouds[pair.a].len() >= clouds[pair.b].len() {
+                (pair.a, pair.b)
+            } else {
+                (pair.b, pair.a)
+            };
+            cloud_distance(trees[tree].as_ref(), &clouds[query].points)
+        };
+        let mut distances_m: Vec<f64> = self
             .pairs
             .iter()
-            .map(|pair| {
-                // Query the smaller cloud against the larger one's tree.
-                let (tree, query) = if clouds[pair.a].len() >= clouds[pair.b].len() {
-                    (pair.a, pair.b)
-                } else {
-                    (pair.b, pair.a)
-                };
-                cloud_distance(trees[tree].as_ref(), &clouds[query].points)
-            })
+            .map(|pair| pair_distance(&clouds, &trees, pair))
             .collect();
+        // Near ε the markers hang on a few millimetres, and a sparser cloud's nearest points
+        // lie farther apart: a fruit put on its plate at 640 × 480 touched 2 frames later on
+        // every second pixel than on every pixel. A pair within a voxel of ε is measured
+        // again from every pixel, so that the markers do not depend on the sampling.
+        if stride > 1 {
+            let band = self.params.voxel_size_m;
+            let near_epsilon: Vec<usize> = (0..self.pairs.len())
+                .filter(|&k| (distances_m[k] - self.params.epsilon_m).abs() <= band)
+                .collect();
+            if !near_epsilon.is_empty() {
+                let mut full: Vec<Option<PointCloud>> = vec![None; self.entities.len()];
+                for &k in &near_epsilon {
+                    let pair = &self.pairs[k];
+                    for e in [pair.a, pair.b] {
+                        if full[e].is_none() {
+                            full[e] = Some(cloud_of(self.entities[e].0, 1)?);
+                        }
+                    }
+                }
+                let full: Vec<PointCloud> =
+                    full.into_iter().map(Option::unwrap_or_default).collect();
+                let full_trees = full
+                    .iter()
+                    .map(|c| (!c.is_empty()).then(|| KdTree3::new(&c.points)).transpose())
+                    .collect::<Result<Vec<_>, _>>()
+                    .map_err(geometry)?;
+                for &k in &near_epsilon {
+                    distances_m[k] = pair_distance(&full, &full_trees, &self.pairs[k]);
+                }
+            }
+        }
         let to_world = |p: Point3<f64>| match &frame.world_from_camera {
             Some(world_from_camera) => world_from_camera * p,
             None => p,
@@ -1588,6 +1625,56 @@ mod tests {
         assert_eq!(intervals.len(), 1);
         assert_eq!((intervals[0].begin_frame, intervals[0].end_frame), (1, 4));
         assert_relative_eq!(intervals[0].hand_path_m, 0.09, epsilon = 1e-9);
+    }
+
+    /// A 640×2 image at 1 m depth, pixels 3.5 mm apart: the gripper at pixel (0, 0), the cup
+    /// at `cup` of row 0. At 640 wide the parser samples every second pixel.
+    fn wide_frame(index: u64, cup: &[usize]) -> Frame {
+        let mut f = frame(index, None, 0.0);
+        let mut mask = vec![0u16; 640 * 2];
+        mask[0] = 3;
+        for &u in cup {
+            mask[u] = 2;
+        }
+        f.mask = Some(mask);
+        f.depth = DepthBuffer::Millimetres(vec![1000; 640 * 2]);
+        f.intrinsics = fmimic_shared::geometry::PinholeIntrinsics::new(
+            1.0 / 0.0035,
+            1.0 / 0.0035,
+            0.0,
+            0.5,
+            640,
+            2,
+        )
+        .unwrap();
+        f
+    }
+
+    #[test]
+    fn distances_near_epsilon_do_not_depend_on_the_sampling() {
+        let params = VideoParsingParams {
+            min_points: 1,
+            ..VideoParsingParams::default()
+        };
+        assert_eq!(params.pixel_stride(640), 2);
+        let mut parser = VideoParser::new(&labels(), params.clone()).unwrap();
+        // The cup's pixels 5 and 6: every second pixel sees only 6 (21 mm off, just past
+        // ε = 2 cm); every pixel sees both, one 5 mm voxel at 19.25 mm (in contact). Pixels 8
+        // and 9: 28 mm from the sampled pixel 8, more than a voxel past ε, kept.
+        parser.push(&wide_frame(0, &[5, 6])).unwrap();
+        parser.push(&wide_frame(1, &[8, 9])).unwrap();
+        let (_, _, d) = parser.pair_distances().next().unwrap();
+        assert_relative_eq!(d[0], 0.01925, epsilon = 1e-9);
+        assert_relative_eq!(d[1], 0.028, epsilon = 1e-9);
+        // The same as on every pixel.
+        let every_pixel = VideoParsingParams {
+            sampling_width_px: 640,
+            ..params
+        };
+        let mut parser = VideoParser::new(&labels(), every_pixel).unwrap();
+        parser.push(&wide_frame(0, &[5, 6])).unwrap();
+        let (_, _, d) = parser.pair_distances().next().unwrap();
+        assert_relative_eq!(d[0], 0.01925, epsilon = 1e-9);
     }
 
     #[test]
