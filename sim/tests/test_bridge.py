@@ -26,13 +26,18 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
+def _bridge_env() -> dict:
+    """The environment a bridge subprocess runs in: this checkout's `fmimic_sim` importable."""
+    return dict(os.environ, PYTHONPATH=os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+
 def _start_bridge(robot: str, attempts: int = 3) -> tuple[subprocess.Popen, int]:
     """Starts a Zenoh bridge listening on a free loopback port and waits for its "ready" line.
 
     The port is free when asked for but another process may take it before the bridge binds it;
     a bridge that exits before it is ready is retried on a new port, and the last one's stderr
     names the cause when every attempt fails."""
-    env = dict(os.environ, PYTHONPATH=os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    env = _bridge_env()
     errors = []
     for _ in range(attempts):
         port = _free_port()
@@ -205,7 +210,7 @@ def test_several_bridges_serve_side_by_side():
 
 def test_a_taken_port_is_a_clear_error():
     """A bridge whose listen endpoint is taken says which, and exits; no traceback."""
-    env = dict(os.environ, PYTHONPATH=os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    env = _bridge_env()
     with socket.socket() as taken:
         taken.bind(("127.0.0.1", 0))
         taken.listen()
@@ -227,7 +232,7 @@ def _stdio_call(proc, payload: bytes) -> tuple[str, dict]:
 
 def test_stdio_mode_serves_length_prefixed_frames_and_ends_with_stdin():
     """`--stdio`: the same handlers over the process's pipes; bad frames get error replies."""
-    env = dict(os.environ, PYTHONPATH=os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    env = _bridge_env()
     proc = subprocess.Popen(
         [sys.executable, "-m", "fmimic_sim.bridge", "--robot", "r_stdio", "--stdio", "--noise-mm", "0",
          "--noise-deg", "0"],
@@ -255,7 +260,7 @@ def test_stdio_mode_serves_length_prefixed_frames_and_ends_with_stdin():
 
 
 def test_stdio_mode_refuses_an_oversized_frame():
-    env = dict(os.environ, PYTHONPATH=os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    env = _bridge_env()
     proc = subprocess.Popen([sys.executable, "-m", "fmimic_sim.bridge", "--robot", "r_big", "--stdio"],
                             stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, env=env)
     try:

@@ -679,11 +679,15 @@ impl VideoParser {
             .iter()
             .map(|c| c.bounds().map_or(0.0, |(lo, hi)| (hi - lo).norm()))
             .collect();
-        let trees = clouds
-            .iter()
-            .map(|c| (!c.is_empty()).then(|| KdTree3::new(&c.points)).transpose())
-            .collect::<Result<Vec<_>, _>>()
-            .map_err(geometry)?;
+        // A k-d tree per cloud (none for an empty one).
+        let trees_of = |clouds: &[PointCloud]| {
+            clouds
+                .iter()
+                .map(|c| (!c.is_empty()).then(|| KdTree3::new(&c.points)).transpose())
+                .collect::<Result<Vec<_>, _>>()
+                .map_err(geometry)
+        };
+        let trees = trees_of(&clouds)?;
         // Query the smaller cloud against the larger one's tree.
         let pair_distance = |clouds: &[PointCloud], trees: &[Option<KdTree3>], pair: &Pair| {
             let (tree, query) = if clouds[pair.a].len() >= clouds[pair.b].len() {
@@ -719,11 +723,7 @@ impl VideoParser {
                 }
                 let full: Vec<PointCloud> =
                     full.into_iter().map(Option::unwrap_or_default).collect();
-                let full_trees = full
-                    .iter()
-                    .map(|c| (!c.is_empty()).then(|| KdTree3::new(&c.points)).transpose())
-                    .collect::<Result<Vec<_>, _>>()
-                    .map_err(geometry)?;
+                let full_trees = trees_of(&full)?;
                 for &k in &near_epsilon {
                     distances_m[k] = pair_distance(&full, &full_trees, &self.pairs[k]);
                 }

@@ -209,10 +209,9 @@ impl SceneDepth {
                 a.min(b)
             }
         };
-        let mut across = own.clone();
-        for r in 0..rows {
-            for c in 0..columns {
-                let i = r * columns + c;
+        let across: Vec<f32> = (0..rows * columns)
+            .map(|i| {
+                let c = i % columns;
                 let mut z = own[i];
                 if c > 0 {
                     z = nearer(z, own[i - 1]);
@@ -220,9 +219,9 @@ impl SceneDepth {
                 if c + 1 < columns {
                     z = nearer(z, own[i + 1]);
                 }
-                across[i] = z;
-            }
-        }
+                z
+            })
+            .collect();
         let nearest = (0..rows * columns)
             .map(|i| {
                 let r = i / columns;
