@@ -167,6 +167,29 @@ fn a_mug_whose_handle_no_view_shows_is_tracked_with_it_hidden() {
 }
 
 #[test]
+fn a_closed_drawer_is_tracked_the_right_way_up() {
+    // open_drawer seen, seed 1: the closed drawer shows its front and the tops of its walls,
+    // which fit it turned upside down about its front, and registration proposed no start near
+    // the true pose. The flipped start fits 92 % of the view but would hide 24 % of its model
+    // behind what the camera saw, so the search goes on from the cube group's rotations.
+    // Before: 180° and 109 mm off in every frame; measured since: 0.1° and 1 mm.
+    let path = record_variant("open_drawer", "seen", 1, 10.0);
+    let (demo, timings) = ground_offline(&path).unwrap();
+    let e = evaluated(&path, &demo, timings);
+    let drawer = &e.objects["drawer"];
+    assert!(drawer.rotation_deg.count > 10, "{drawer:?}");
+    assert!(
+        drawer.rotation_deg.median <= 1.5 && drawer.rotation_deg.p95 <= 4.0,
+        "{drawer:?}"
+    );
+    assert!(
+        drawer.translation_mm.median <= 3.0 && drawer.translation_mm.p95 <= 8.0,
+        "{drawer:?}"
+    );
+    std::fs::remove_file(&path).ok();
+}
+
+#[test]
 fn task_recognition_finds_the_lid_on_the_saucepan() {
     use fmimic_shared::model::RelationKind;
     let path = record("take_lid_off_saucepan", 1, 5.0);

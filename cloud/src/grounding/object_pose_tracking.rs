@@ -144,6 +144,12 @@ pub struct ObjectTracker {
 const FINE_ONLY_FITNESS: f64 = 0.9;
 /// A detection start whose fitness reaches this ends the search for more.
 const FULL_SUPPORT: f64 = 0.98;
+/// Registration's best start explains the view when it reaches this fitness...
+const EXPLAINING_FITNESS: f64 = 0.9;
+/// ...and would hide at most this share of its model's surface behind what the camera saw in
+/// front of it (a right start hides at most 4 % in the sim's demos; a closed drawer turned
+/// upside down about its front fits 92 % of the view and hides 24 %).
+const EXPLAINING_HIDDEN: f64 = 0.1;
 /// Observed points the tracking gate's back-face test looks at.
 const VIEW_SAMPLE_POINTS: usize = 300;
 /// Smallest depth margin of the free-space check, metres.
@@ -153,6 +159,16 @@ const VIEW_MARGIN_MIN_M: f64 = 0.008;
 const COPY_SETTLE_RAD: f64 = 0.25;
 /// Two starts this close modulo the model's symmetry are the same start, radians.
 const SAME_START_RAD: f64 = 0.05;
+
+/// A start of the first detection's search, screened on a few observed points.
+#[derive(Debug, Clone, Copy)]
+struct Start {
+    estimate: PoseEstimate,
+    /// The share of the model that would stand in front of what the camera saw.
+    hidden: f64,
+    /// Fitness, less the inlier RMSE in voxels, less `hidden`.
+    score: f64,
+}
 
 /// The ICP of tracking and refinement with correspondences up to `distance`, metres, on a
 /// model whose shape does not see `unseen_turns`.
@@ -355,17 +371,21 @@ impl ObjectTracker {
         e.fitness - e.inlier_rmse_m / self.voxel_m - hidden - back_facing
     }
 
-    /// The score of a detection start, refined against the whole surface: [`Self::score`]
+    /// A detection start, refined against the whole surface, scored by [`Self::score`]
     /// without the back-face test. The coarse stage (correspondences within 1.5 voxels) cannot
     /// tell the two faces of a wall thinner than a voxel apart, so a start may put the view on
     /// the inner faces of the right pose (a microwave's 1 cm walls at a 1.5 cm voxel) and lose
     /// to a wrong pose that happens to land on outer faces; the back-face test is applied once
     /// a start is refined against the faces the camera can see.
-    fn screening_score(&self, view: Option<&ViewConsistency>, e: &PoseEstimate) -> f64 {
+    fn screened(&self, view: Option<&ViewConsistency>, estimate: PoseEstimate) -> Start {
         let hidden = view.map_or(0.0, |v| {
-            v.violation(&self.model_down.points, &e.camera_from_object)
+            v.violation(&self.model_down.points, &estimate.camera_from_object)
         });
-        e.fitness - e.inlier_rmse_m / self.voxel_m - hidden
+        Start {
+            estimate,
+            hidden,
+            score: estimate.fitness - estimate.inlier_rmse_m / self.voxel_m - hidden,
+        }
     }
 
     /// Whether two poses are the same start: within [`SAME_START_RAD`] modulo the model's
@@ -552,19 +572,20 @@ impl ObjectTracker {
         // Each start with its score: fit to the model, less the share of the view it would
         // hide (a cup turned over fits its walls as well as the upright one).
         let view = self.view_of(points_in_camera);
-        let mut starts: Vec<(PoseEstimate, f64)> = Vec::new();
-        let consider = |starts: &mut Vec<(PoseEstimate, f64)>, candidate: Option<PoseEstimate>| {
+        let mut starts: Vec<Start> = Vec::new();
+        let consider = |starts: &mut Vec<Start>, candidate: Option<PoseEstimate>| {
             if let Some(c) = candidate {
-                starts.push((c, self.screening_score(view.as_ref(), &c)));
+                starts.push(self.screened(view.as_ref(), c));
             }
         };
-        // The fitness of the best-scoring start.
-        let best_fitness = |starts: &Vec<(PoseEstimate, f64)>| {
+        let best = |starts: &Vec<Start>| {
             starts
                 .iter()
-                .max_by(|a, b| a.1.total_cmp(&b.1))
-                .map_or(0.0, |e| e.0.fitness)
+                .max_by(|a, b| a.score.total_cmp(&b.score))
+                .copied()
         };
+        // The fitness of the best-scoring start.
+        let best_fitness = |starts: &Vec<Start>| best(starts).map_or(0.0, |s| s.estimate.fitness);
         for seed in 0..self.params.hypotheses.max(1) {
             let mut global_params = self.register_params(NormalOrientation::Unoriented).global;
             global_params.seed = seed;
@@ -595,8 +616,13 @@ impl ObjectTracker {
         }
         // Small or symmetric objects give FPFH little to match: when no hypothesis explains the
         // view well, start ICP from the 24 rotations of the cube group, each also turned about
-        // the viewing axis, with the model centred behind the observed surface.
-        if best_fitness(&starts) < 0.9 {
+        // the viewing axis, with the model centred behind the observed surface. A hypothesis
+        // that fits but would stand in front of what the camera saw does not explain it: a
+        // closed drawer shows its front and rims, which fit the drawer turned upside down
+        // about its front, and no RANSAC hypothesis may lie near the right pose.
+        if best(&starts)
+            .is_none_or(|b| b.estimate.fitness < EXPLAINING_FITNESS || b.hidden > EXPLAINING_HIDDEN)
+        {
             let observed_centroid = fmimic_shared::geometry::centroid(points_in_camera).ok_or(
                 GeometryError::EmptyInput {
                     what: "object pose initialisation",
@@ -653,19 +679,20 @@ impl ObjectTracker {
                 }
             }
         }
-        starts.sort_by(|a, b| b.1.total_cmp(&a.1));
+        starts.sort_by(|a, b| b.score.total_cmp(&a.score));
         // The best few distinct starts (several RANSAC seeds often converge on one pose) are
         // refined on every point against the faces the camera can see, and scored in full.
         let mut chosen: Vec<PoseEstimate> = Vec::new();
-        for (start, _) in &starts {
+        for start in &starts {
             if chosen.len() >= self.params.refined_starts.max(1) {
                 break;
             }
+            let start = start.estimate;
             if !chosen
                 .iter()
                 .any(|c| self.same_start(&c.camera_from_object, &start.camera_from_object))
             {
-                chosen.push(*start);
+                chosen.push(start);
             }
         }
         let mut best: Option<(PoseEstimate, f64)> =
@@ -2292,6 +2319,97 @@ mod tests {
             let points = rendered_view(&model, &door, &truth);
             let mut tracker = ObjectTracker::new(model.clone(), TrackerParams::default()).unwrap();
             assert!(tracker.symmetry().is_asymmetric());
+            tracker.set_up_in_camera(&up);
+            let detected = tracker.track(&points).unwrap().unwrap();
+            let e = pose_error(&model, &detected.camera_from_object, &truth).unwrap();
+            assert!(
+                e.translation_m < 0.005 && e.rotation_rad.to_degrees() < 2.0,
+                "yaw {yaw}: {e:?}"
+            );
+        }
+    }
+
+    /// Boxes as one object model, each a collision piece.
+    fn model_of_boxes(name: &str, boxes: &[(Vector3<f64>, Vector3<f64>)]) -> ObjectModel {
+        ObjectModel::from_description(&ObjectDescription {
+            name: name.into(),
+            mask_id: 1,
+            joint: "slide".into(),
+            parent: String::new(),
+            pieces: boxes
+                .iter()
+                .map(|(c, half)| ObjectPiece {
+                    shape: PieceShape::Box {
+                        half_extents: *half,
+                    },
+                    object_from_piece: Isometry3::translation(c.x, c.y, c.z),
+                    collides: true,
+                })
+                .collect(),
+        })
+        .unwrap()
+    }
+
+    /// The sim's seen drawer (`open_drawer`: an open box behind a 24 × 11 cm front, a bar
+    /// handle on standoffs 1.5 cm below the front's top edge), origin at the middle of its base
+    /// front edge, front facing +x; and its cabinet's bottom, sides and back (no top), which
+    /// hide all of the closed drawer but its front, its handle and the top of its walls.
+    fn drawer_in_cabinet() -> (ObjectModel, Boxes) {
+        let (d, w, h, t, standoff, ht) = (0.2, 0.24, 0.12, 0.01, 0.04, 0.006);
+        let (iw, dh, depth) = (w / 2.0 - t - 0.004, h - t - 0.02, d - 0.03);
+        let (hz, hx) = (h - t - 0.015, 0.012 + standoff);
+        let v = Vector3::new;
+        let mut drawer = vec![
+            (
+                v(0.006, 0.0, (h - t) / 2.0),
+                v(0.006, w / 2.0 - 0.002, (h - t) / 2.0 - 0.001),
+            ),
+            (v(-depth / 2.0, 0.0, 0.004), v(depth / 2.0, iw, 0.004)),
+            (v(-depth, 0.0, dh / 2.0), v(0.004, iw, dh / 2.0)),
+            (v(hx, 0.0, hz), v(ht, 0.055, ht)),
+        ];
+        let mut cabinet = vec![
+            (v(-d / 2.0, 0.0, -t / 2.0), v(d / 2.0, w / 2.0, t / 2.0)),
+            (
+                v(-d + t / 2.0, 0.0, h / 2.0 - t),
+                v(t / 2.0, w / 2.0, h / 2.0),
+            ),
+        ];
+        for side in [-1.0, 1.0] {
+            drawer.push((
+                v(-depth / 2.0, side * (iw - 0.004), dh / 2.0),
+                v(depth / 2.0, 0.004, dh / 2.0),
+            ));
+            drawer.push((
+                v((0.012 + hx) / 2.0, side * 0.05, hz),
+                v((hx - 0.012) / 2.0, 0.005, 0.005),
+            ));
+            cabinet.push((
+                v(-d / 2.0, side * (w / 2.0 - t / 2.0), h / 2.0 - t),
+                v(d / 2.0, t / 2.0, h / 2.0),
+            ));
+        }
+        (model_of_boxes("drawer", &drawer), cabinet)
+    }
+
+    #[test]
+    fn a_closed_drawer_is_detected_the_right_way_up() {
+        // Turned upside down about the normal of its front, the closed drawer fits most of the
+        // view (the front, the top of its walls), but its bottom would then stand where the
+        // camera sees into the drawer. The first detection must find the true pose. (In the
+        // sim's open_drawer seen demo at seed 1, registration proposed only the upside-down
+        // pose, which `tests/grounding_sim.rs` covers; these views find the truth directly.)
+        let (model, cabinet) = drawer_in_cabinet();
+        let camera_from_world = camera_from_world();
+        let up = camera_from_world.rotation * Vector3::z();
+        for yaw in [-0.35_f64, 0.0, 0.17] {
+            let truth = camera_from_world
+                * Isometry3::new(
+                    Vector3::new(-0.01, 0.1, 0.01),
+                    Vector3::z() * (-std::f64::consts::FRAC_PI_2 + yaw),
+                );
+            let points = rendered_view(&model, &cabinet, &truth);
+            let mut tracker = ObjectTracker::new(model.clone(), TrackerParams::default()).unwrap();
             tracker.set_up_in_camera(&up);
             let detected = tracker.track(&points).unwrap().unwrap();
             let e = pose_error(&model, &detected.camera_from_object, &truth).unwrap();

@@ -22,7 +22,8 @@
 //!
 //! A grasp whose ε contact is lost for a while with the fingers still closed on the object (the
 //! hand hides it, or its visible side turns away from the fingers) is one contact
-//! ([`join_grasp_gaps`]).
+//! ([`join_grasp_gaps`]); so is one whose ε contact ends before the fingers open, which
+//! lasts to the release ([`hold_to_release`]).
 //!
 //! As in the paper, the threshold has no hysteresis: a distance hovering around ε (fingers
 //! opening next to an object) can give a short re-contact right after a release.
@@ -30,14 +31,17 @@
 //! **Approach markers.** A held object may be brought to another without touching it (a cup
 //! poured into another from above its rim, a watering can over a plant): its interaction with
 //! that object is no contact, yet it is what the hand does with the object. For each hold (a
-//! hand–object interval) the candidates are the objects seen at least ε_a from the held object
-//! when the hold begins, ε_a = `approach_extents` times the held object's extent (the largest
-//! diagonal of its cloud's bounding box over the demo: "brought next to it"). When the held
-//! object has no kept ε interval with any of them in the hold (it is put on or against it,
-//! which the ε markers describe; a graze shorter than γ is no such interval), the candidate it comes nearest to, if within ε_a, gets an interval from the first
-//! frame within ε_a (t_b of the marker equation with ε_a for ε) to the end of the hold: what
-//! the held object does there until it is let go (a tilt, a pour) is the interaction, even
-//! where it moves away again. Objects not seen when the hold begins (contents hidden inside
+//! hand–object interval) the candidates are the objects seen apart from the held object when
+//! the hold begins, at d₀; ε_a = `approach_extents` times the held object's extent (the largest
+//! diagonal of its cloud's bounding box over the demo: "brought next to it"), and a candidate's
+//! radius is r = min(ε_a, d₀ / 2) (one that starts nearer than 2 ε_a is brought next to the
+//! held object when it comes within half its first distance; one the held object starts against,
+//! a lid lifted off its pan, never is). When the held object has no kept ε interval with any of
+//! them in the hold (it is put on or against it, which the ε markers describe; a graze shorter
+//! than γ is no such interval), the candidate it comes nearest to, if within its r, gets an
+//! interval from the first frame within r (t_b of the marker equation with r for ε) to the end
+//! of the hold: what the held object does there until it is let go (a tilt, a pour) is the
+//! interaction, even where it moves away again. Objects not seen when the hold begins (contents hidden inside
 //! the held object) are no candidates. These intervals pass the γ filter like the others.
 //!
 //! **Tool sweeps.** A held tool may push several small objects at once towards a region (a
@@ -258,17 +262,42 @@ pub fn grip_markers(
     (begin, end.max(begin))
 }
 
+/// Whether the fingers closed on the object in the hand–object interval `[t_b, t_e]`: with w
+/// their narrowest opening over it, they were open wider than w + `tolerance_m` at some frame
+/// from the start of the approach (the run of frames up to t_b in which the pair is within
+/// `near_m`, `distances_m`) to t_b. Fingers open as the ε contact begins close on it; so do
+/// fingers that closed as the hand came within ε (a held peg's grip block hides in the
+/// fingers, and the visible shaft below stays 2 cm off). Fingers closed all the way in (a
+/// push) did not, nor did any without a known opening.
+pub fn closes_on(
+    distances_m: &[f64],
+    openings: &[Option<f64>],
+    (t_b, t_e): (usize, usize),
+    tolerance_m: f64,
+    near_m: f64,
+) -> bool {
+    let known = |range: std::ops::RangeInclusive<usize>| {
+        range.filter_map(|t| openings.get(t).copied().flatten())
+    };
+    let narrowest = known(t_b..=t_e).fold(f64::INFINITY, f64::min);
+    let mut approach = t_b;
+    while approach > 0 && distances_m.get(approach - 1).is_some_and(|d| *d < near_m) {
+        approach -= 1;
+    }
+    known(approach..=t_b).any(|w| w > narrowest + tolerance_m)
+}
+
 /// Hand–object markers `[t_b, t_e]` (in order, ε markers) with the gaps of a grasp joined:
-/// when the fingers closed on the object in the first interval (open wider than `tolerance_m`
-/// past their narrowest over it at its t_b) and stayed closed to the next one (every known
-/// opening from the first interval's end to the next t_b within `tolerance_m` of that
-/// narrowest), the object never left the hand — the hand hid it, or its visible side turned
-/// away from the fingers. A push with closed fingers, and fingers that open between, keep
-/// their intervals.
+/// when the fingers closed on the object in the first interval (`grasped(t_b, t_e)`, see
+/// [`closes_on`]) and stayed closed to the next one (every known opening from the first
+/// interval's end to the next t_b within `tolerance_m` of their narrowest over it), the
+/// object never left the hand — the hand hid it, or its visible side turned away from the
+/// fingers. A push with closed fingers, and fingers that open between, keep their intervals.
 pub fn join_grasp_gaps(
     markers: &[(usize, usize)],
     openings: &[Option<f64>],
     tolerance_m: f64,
+    grasped: impl Fn(usize, usize) -> bool,
 ) -> Vec<(usize, usize)> {
     let known = |range: std::ops::Range<usize>| -> Vec<f64> {
         range
@@ -279,12 +308,10 @@ pub fn join_grasp_gaps(
     for &(t_b, t_e) in markers {
         if let Some(last) = out.last_mut() {
             let (b, e) = *last;
-            let held = known(b..e);
-            let narrowest = held.iter().copied().fold(f64::INFINITY, f64::min);
-            let grasped = held.first().is_some_and(|w| *w > narrowest + tolerance_m);
+            let narrowest = known(b..e).iter().copied().fold(f64::INFINITY, f64::min);
             let gap = known(e.saturating_sub(1)..t_b + 1);
             let closed = !gap.is_empty() && gap.iter().all(|w| *w <= narrowest + tolerance_m);
-            if grasped && closed {
+            if closed && grasped(b, e) {
                 last.1 = t_e;
                 continue;
             }
@@ -294,10 +321,57 @@ pub fn join_grasp_gaps(
     out
 }
 
+/// Hand–object markers `[t_b, t_e]` (in order) whose grasp outlasts its ε contact: when the
+/// fingers closed on the object in an interval (`grasped(t_b, t_e)`), were stopped by it
+/// (their narrowest opening w over it wider than `tolerance_m`: fingers that close on nothing
+/// shut) and are still closed at its t_e, the object is still in the hand; the hand hides the
+/// part it holds (a drawer pulled by its handle shows only its front, 4 cm behind the
+/// fingers). t_e moves on to the release, the first frame the fingers open wider than w +
+/// `tolerance_m` (the same frame [`grip_markers`] ends a grasp at), or to the last frame when
+/// they never do, though not past the next interval's t_b. A push with closed fingers, and
+/// fingers that opened before t_e, keep their markers.
+pub fn hold_to_release(
+    markers: &[(usize, usize)],
+    openings: &[Option<f64>],
+    tolerance_m: f64,
+    grasped: impl Fn(usize, usize) -> bool,
+) -> Vec<(usize, usize)> {
+    let known = |range: std::ops::Range<usize>| {
+        range.filter_map(|t| openings.get(t).copied().flatten().map(|w| (t, w)))
+    };
+    let mut out = markers.to_vec();
+    for k in 0..out.len() {
+        let (t_b, t_e) = out[k];
+        let last = out
+            .get(k + 1)
+            .map_or(openings.len().saturating_sub(1), |next| next.0);
+        let narrowest = known(t_b..t_e + 1)
+            .map(|(_, w)| w)
+            .fold(f64::INFINITY, f64::min);
+        let closed = |w: f64| w <= narrowest + tolerance_m;
+        let held_at_end = openings.get(t_e).copied().flatten().is_some_and(closed);
+        if last <= t_e || !held_at_end || narrowest <= tolerance_m || !grasped(t_b, t_e) {
+            continue;
+        }
+        out[k].1 = known(t_e + 1..last + 1)
+            .find(|(_, w)| !closed(*w))
+            .map_or(last, |(t, _)| t);
+    }
+    out
+}
+
+/// The approach to an object in which closing fingers still grasp it ([`closes_on`]): within
+/// this many ε of it.
+const APPROACH_EPSILONS: f64 = 2.0;
+
 /// The approach marker of one hold `[h_b, h_e]` (sequence indices) of an object against another
-/// object, from their distances `distances_m`: the first index in the hold within `radius_m`
-/// (ε_a), when the other object is seen at least `radius_m` away as the hold begins. Returns
-/// `(t_b, the nearest distance in the hold)`.
+/// object, from their distances `distances_m`: the first index in the hold within r =
+/// min(`radius_m`, d₀ / 2), d₀ the distance as the hold begins (the other object must be
+/// seen then). r is ε_a for an object seen at least 2 ε_a off; one that starts nearer (two cups
+/// on a table 0.9 extents apart) is brought next to the held one when it comes within half its
+/// first distance, and one the held object starts against (a lid lifted off its pan) never is.
+/// r is continuous in d₀, so two measurements of the same scene agree on the marker even
+/// where d₀ lies near ε_a. Returns `(t_b, the nearest distance in the hold)`.
 pub fn approach_marker(
     distances_m: &[f64],
     hold: (usize, usize),
@@ -305,12 +379,11 @@ pub fn approach_marker(
 ) -> Option<(usize, f64)> {
     let (h_b, h_e) = hold;
     let d = distances_m.get(h_b..=h_e.min(distances_m.len().checked_sub(1)?))?;
-    if !d
-        .first()
-        .is_some_and(|&d0| d0.is_finite() && d0 >= radius_m)
-    {
+    let d0 = *d.first()?;
+    if !d0.is_finite() {
         return None;
     }
+    let radius_m = radius_m.min(d0 / 2.0);
     let t_b = d.iter().position(|&x| x < radius_m)?;
     let nearest = d.iter().copied().fold(f64::INFINITY, f64::min);
     Some((h_b + t_b, nearest))
@@ -831,12 +904,53 @@ impl VideoParser {
             hand_path_m,
             gathered: Vec::new(),
         };
+        // Per frame, the object nearest the hand (within ε), which closing fingers close on.
+        let nearest_to_hand: Vec<Option<usize>> = (0..self.frame_indices.len())
+            .map(|t| {
+                let d = |p: &Pair| p.distances_m.get(t).copied().unwrap_or(f64::INFINITY);
+                self.pairs
+                    .iter()
+                    .filter(|p| p.involves_hand && d(p) < self.params.epsilon_m)
+                    .min_by(|x, y| d(x).total_cmp(&d(y)))
+                    .map(|p| p.a.max(p.b))
+            })
+            .collect();
         for pair in &self.pairs {
             let mut markers = contact_markers(&pair.distances_m, self.params.epsilon_m);
             if pair.involves_hand
                 && let Some(tolerance) = self.params.grip_tolerance_m
             {
-                markers = join_grasp_gaps(&markers, &self.openings, tolerance);
+                let near_m = APPROACH_EPSILONS * self.params.epsilon_m;
+                let grasped = |t_b: usize, t_e: usize| {
+                    closes_on(
+                        &pair.distances_m,
+                        &self.openings,
+                        (t_b, t_e),
+                        tolerance,
+                        near_m,
+                    )
+                };
+                markers = join_grasp_gaps(&markers, &self.openings, tolerance, grasped);
+                // The object the fingers closed on, not one they passed near as they did: the
+                // nearest to the hand at the first frame they are closed.
+                let held = pair.a.max(pair.b);
+                let closed_on_this = |t_b: usize, t_e: usize| {
+                    let narrowest = (t_b..=t_e)
+                        .filter_map(|t| self.openings.get(t).copied().flatten())
+                        .fold(f64::INFINITY, f64::min);
+                    (t_b..=t_e)
+                        .find(|&t| {
+                            self.openings
+                                .get(t)
+                                .copied()
+                                .flatten()
+                                .is_some_and(|w| w <= narrowest + tolerance)
+                        })
+                        .is_some_and(|t| nearest_to_hand.get(t).copied().flatten() == Some(held))
+                };
+                markers = hold_to_release(&markers, &self.openings, tolerance, |b, e| {
+                    grasped(b, e) && closed_on_this(b, e)
+                });
             }
             for (t_b, t_e) in markers {
                 if !pair.involves_hand && t_b == 0 && !self.params.keep_initial_object_contacts {
@@ -870,7 +984,7 @@ impl VideoParser {
                         .iter()
                         .any(|&(o, b, t)| o == e && b <= h_e && t >= h_b)
                 };
-                // The candidates: objects seen at least ε_a off as the hold begins.
+                // The candidates: objects seen apart from it as the hold begins.
                 let candidates: Vec<&Pair> = self
                     .pairs
                     .iter()
@@ -879,7 +993,7 @@ impl VideoParser {
                     .filter(|p| {
                         p.distances_m
                             .get(h_b)
-                            .is_some_and(|d0| d0.is_finite() && *d0 >= radius)
+                            .is_some_and(|d0| d0.is_finite() && *d0 > 0.0)
                     })
                     .collect();
                 // Put on or against one of them: the ε markers describe it.
@@ -989,19 +1103,45 @@ impl VideoParser {
 /// contacts present from the first frame; but an arm passing in front of the pair hides one of
 /// them for a frame (`d = +∞`) and the contact would seem to begin again mid-demo, and the
 /// reasoner would then read the pull of a held door as a placement of the door on its cabinet.
+///
+/// An entity's contact with a body overlapping its contact with a part jointed to that body is
+/// dropped too: fingers pressing a button's cap come within ε of the base around it, and a
+/// hand on a drawer's handle may come within ε of the chest, but what they act on is the part
+/// that moves.
 pub fn without_joint_contacts(
     intervals: Vec<ContactInterval>,
     objects: &[crate::ingest::ObjectDescription],
 ) -> Vec<ContactInterval> {
-    let jointed = |a: &str, b: &str| {
-        objects.iter().any(|o| {
-            !o.parent.is_empty()
-                && ((o.name == a && o.parent == b) || (o.name == b && o.parent == a))
-        })
+    let jointed = |part: &str, body: &str| {
+        objects
+            .iter()
+            .any(|o| !o.parent.is_empty() && o.name == part && o.parent == body)
     };
+    let other = |c: &ContactInterval, e: &str| -> Option<String> {
+        (c.a == e)
+            .then(|| c.b.clone())
+            .or_else(|| (c.b == e).then(|| c.a.clone()))
+    };
+    // Whether `c` is an entity's contact with a body while it touches a part of that body.
+    let on_a_part = |c: &ContactInterval| {
+        [(&c.a, &c.b), (&c.b, &c.a)]
+            .into_iter()
+            .any(|(entity, body)| {
+                intervals.iter().any(|d| {
+                    d.begin_frame <= c.end_frame
+                        && c.begin_frame <= d.end_frame
+                        && other(d, entity).is_some_and(|part| jointed(&part, body))
+                })
+            })
+    };
+    let keep: Vec<bool> = intervals
+        .iter()
+        .map(|c| !jointed(&c.a, &c.b) && !jointed(&c.b, &c.a) && !on_a_part(c))
+        .collect();
     intervals
         .into_iter()
-        .filter(|c| !jointed(&c.a, &c.b))
+        .zip(keep)
+        .filter_map(|(c, k)| k.then_some(c))
         .collect()
 }
 
@@ -1225,7 +1365,10 @@ mod tests {
         // Carried from 12 cm to 3 cm, tilted away to 9 cm, back to 3 cm.
         let d = [0.12, 0.12, 0.08, 0.045, 0.03, 0.06, 0.09, 0.03, 0.07];
         assert_eq!(approach_marker(&d, (1, 8), r), Some((3, 0.03)));
-        // Starting the hold already near (a lid lifted off its pan) or never near: none.
+        // Starting nearer than 2 ε_a: within half the first distance (from 8 cm, under 4).
+        assert_eq!(approach_marker(&d, (2, 8), r), Some((4, 0.03)));
+        // Starting the hold against it (a lid lifted off its pan) or never near: none.
+        assert_eq!(approach_marker(&[0.0, 0.02, 0.01], (0, 2), r), None);
         assert_eq!(approach_marker(&d, (4, 8), r), None);
         assert_eq!(approach_marker(&[0.2, 0.1, 0.06], (0, 2), r), None);
         // An object not seen as the hold begins is no candidate.
@@ -1234,33 +1377,80 @@ mod tests {
     }
 
     #[test]
+    fn a_grasp_whose_contact_the_hand_hides_lasts_to_the_release() {
+        let (tol, near) = (0.002, 0.04);
+        // Open 3 cm, closed on a 1.2 cm handle from frame 2, open again from frame 9; the ε
+        // contact [0, 5] is lost at frame 5 (the hand hides the handle, the front 3 cm off).
+        let openings: Vec<Option<f64>> = (0..12)
+            .map(|t| Some(if (2..9).contains(&t) { 0.012 } else { 0.03 }))
+            .collect();
+        let d = [
+            0.015, 0.01, 0.005, 0.005, 0.01, 0.03, 0.03, 0.03, 0.03, 0.03, 0.08, 0.1,
+        ];
+        let grasped = |o: &[Option<f64>]| {
+            let o = o.to_vec();
+            move |b: usize, e: usize| closes_on(&d, &o, (b, e), tol, near)
+        };
+        let release =
+            |m: &[(usize, usize)], o: &[Option<f64>]| hold_to_release(m, o, tol, grasped(o));
+        assert_eq!(release(&[(0, 5)], &openings), vec![(0, 9)]);
+        // Still closed at the last frame: the hold lasts to it.
+        assert_eq!(release(&[(0, 5)], &openings[..8]), vec![(0, 7)]);
+        // Not past the next contact.
+        assert_eq!(
+            release(&[(0, 5), (7, 10)], &openings),
+            vec![(0, 7), (7, 10)]
+        );
+        // Opened before the contact ended: as it was.
+        assert_eq!(release(&[(0, 10)], &openings), vec![(0, 10)]);
+        // A push with closed fingers, fingers shut on nothing, no known opening: as they were.
+        assert_eq!(release(&[(0, 5)], &[Some(0.012); 12]), vec![(0, 5)]);
+        let shut: Vec<Option<f64>> = (0..12)
+            .map(|t| Some(if t < 2 { 0.03 } else { 0.0 }))
+            .collect();
+        assert_eq!(release(&[(0, 5)], &shut), vec![(0, 5)]);
+        assert_eq!(release(&[(0, 5)], &[None; 12]), vec![(0, 5)]);
+    }
+
+    #[test]
+    fn fingers_close_on_an_object_when_they_close_as_the_hand_comes_near_it() {
+        let (tol, near) = (0.002, 0.04);
+        // Closing from 4.6 to 3.3 cm at frames 2-4 while 2.2-2.5 cm off: the ε contact begins
+        // at frame 4 with the fingers closed, yet they closed on the object.
+        let openings: Vec<Option<f64>> = [0.046, 0.046, 0.041, 0.035, 0.033, 0.033, 0.033, 0.033]
+            .map(Some)
+            .to_vec();
+        let d = [0.06, 0.022, 0.025, 0.024, 0.019, 0.019, 0.019, 0.019];
+        assert!(closes_on(&d, &openings, (4, 7), tol, near));
+        // Closed already when the hand came near (a push): no.
+        let far = [0.06, 0.05, 0.045, 0.041, 0.019, 0.019, 0.019, 0.019];
+        assert!(!closes_on(&far, &openings, (4, 7), tol, near));
+        assert!(!closes_on(&d, &[None; 8], (4, 7), tol, near));
+    }
+
+    #[test]
     fn a_grasp_lost_for_a_moment_with_closed_fingers_is_one_hold() {
         let tol = 0.002;
+        let near = vec![0.01; 8];
+        let join = |m: &[(usize, usize)], o: &[Option<f64>]| {
+            join_grasp_gaps(m, o, tol, |b, e| closes_on(&near, o, (b, e), tol, 0.04))
+        };
         // Open 8 cm at the contact, closed on 6 cm from frame 1 on.
         let grasp: Vec<Option<f64>> = (0..8)
             .map(|t| Some(if t == 0 { 0.08 } else { 0.06 }))
             .collect();
-        assert_eq!(
-            join_grasp_gaps(&[(0, 3), (5, 7)], &grasp, tol),
-            vec![(0, 7)]
-        );
+        assert_eq!(join(&[(0, 3), (5, 7)], &grasp), vec![(0, 7)]);
         // The fingers open in the gap: let go and grasped again.
         let mut reopened = grasp.clone();
         reopened[4] = Some(0.08);
-        assert_eq!(
-            join_grasp_gaps(&[(0, 3), (5, 7)], &reopened, tol),
-            vec![(0, 3), (5, 7)]
-        );
+        assert_eq!(join(&[(0, 3), (5, 7)], &reopened), vec![(0, 3), (5, 7)]);
         // Closed fingers all along (a push, twice): two contacts.
         assert_eq!(
-            join_grasp_gaps(&[(0, 3), (5, 7)], &[Some(0.0); 8], tol),
+            join(&[(0, 3), (5, 7)], &[Some(0.0); 8]),
             vec![(0, 3), (5, 7)]
         );
         // Without a known opening nothing is joined.
-        assert_eq!(
-            join_grasp_gaps(&[(0, 3), (5, 7)], &[None; 8], tol),
-            vec![(0, 3), (5, 7)]
-        );
+        assert_eq!(join(&[(0, 3), (5, 7)], &[None; 8]), vec![(0, 3), (5, 7)]);
     }
 
     /// A parser over gripper, source, target and a distractor with given distances per pair.
@@ -1352,6 +1542,39 @@ mod tests {
         assert_eq!(
             spans,
             [("gripper", "source", 2, 11), ("source", "target", 8, 11)]
+        );
+    }
+
+    #[test]
+    fn only_the_object_the_fingers_closed_on_is_held_past_its_contact() {
+        // The fingers close on a drawer's handle (frames 3-8) next to its cabinet, which is
+        // within ε but farther; the hand then hides the handle (the drawer's front 3 cm off from
+        // frame 5) until the fingers open at frame 9.
+        let openings = vec![
+            0.03, 0.03, 0.03, 0.012, 0.012, 0.012, 0.012, 0.012, 0.012, 0.03, 0.03, 0.03,
+        ];
+        let drawer = vec![
+            0.05, 0.015, 0.01, 0.005, 0.005, 0.03, 0.03, 0.03, 0.03, 0.05, 0.08, 0.1,
+        ];
+        let cabinet = vec![
+            0.05, 0.018, 0.015, 0.012, 0.03, 0.05, 0.05, 0.05, 0.05, 0.05, 0.1, 0.1,
+        ];
+        let intervals = parser_with(
+            &[
+                ("gripper", "source", drawer),
+                ("gripper", "target", cabinet),
+            ],
+            openings,
+        )
+        .finish()
+        .unwrap();
+        let spans: Vec<(&str, &str, u64, u64)> = intervals
+            .iter()
+            .map(|i| (i.a.as_str(), i.b.as_str(), i.begin_frame, i.end_frame))
+            .collect();
+        assert_eq!(
+            spans,
+            [("gripper", "target", 3, 4), ("gripper", "source", 3, 9)]
         );
     }
 
@@ -1703,7 +1926,7 @@ mod tests {
     }
 
     #[test]
-    fn contacts_between_jointed_bodies_are_dropped() {
+    fn contacts_between_jointed_bodies_and_with_a_body_while_on_its_part_are_dropped() {
         let object = |name: &str, parent: &str, joint: &str| crate::ingest::ObjectDescription {
             name: name.into(),
             mask_id: 1,
@@ -1730,13 +1953,21 @@ mod tests {
                 // The door seen apart from its body for a frame, then touching it again.
                 interval("microwave", "microwave_door", 30),
                 interval("cup", "microwave", 40),
+                // The fingers near the body while on the door; later, on the body alone.
+                interval("gripper", "microwave", 25),
+                interval("gripper", "microwave", 60),
             ],
             &objects,
         );
-        let pairs: Vec<(&str, &str)> = kept.iter().map(|c| (&*c.a, &*c.b)).collect();
+        let pairs: Vec<(&str, &str, u64)> =
+            kept.iter().map(|c| (&*c.a, &*c.b, c.begin_frame)).collect();
         assert_eq!(
             pairs,
-            vec![("gripper", "microwave_door"), ("cup", "microwave")]
+            vec![
+                ("gripper", "microwave_door", 19),
+                ("cup", "microwave", 40),
+                ("gripper", "microwave", 60)
+            ]
         );
     }
 }
