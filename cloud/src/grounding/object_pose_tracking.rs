@@ -2224,23 +2224,7 @@ mod tests {
                 Vector3::new(0.006, pw / 2.0, h / 2.0),
             ),
         ];
-        let model = ObjectModel::from_description(&ObjectDescription {
-            name: "cabinet".into(),
-            mask_id: 1,
-            joint: "fixed".into(),
-            parent: String::new(),
-            pieces: boxes
-                .iter()
-                .map(|(c, half)| ObjectPiece {
-                    shape: PieceShape::Box {
-                        half_extents: *half,
-                    },
-                    object_from_piece: Isometry3::translation(c.x, c.y, c.z),
-                    collides: true,
-                })
-                .collect(),
-        })
-        .unwrap();
+        let model = model_of_boxes("cabinet", &boxes);
         // The closed door over the rest of the front (an occluder of the open face).
         let door_w = w - pw;
         let door = vec![(
@@ -2308,20 +2292,39 @@ mod tests {
         // axis, it fits the view within a few millimetres too; the first detection must find
         // the true pose (seen from the front, the walls are thinner than the voxel).
         let (model, door) = thin_walled_cabinet();
+        assert!(
+            ObjectTracker::new(model.clone(), TrackerParams::default())
+                .unwrap()
+                .symmetry()
+                .is_asymmetric()
+        );
+        assert_first_detections_right(
+            &model,
+            &door,
+            Vector3::new(0.03, 0.12, 0.0),
+            &[-0.4, 0.0, 0.35],
+        );
+    }
+
+    /// The first detection of `model` at `at` (world) facing the camera of `camera_from_world`
+    /// from each yaw (its +x turned towards the camera, then by the yaw), the world's up known,
+    /// seen through `occluders` (boxes in the object frame): within 5 mm and 2°.
+    fn assert_first_detections_right(
+        model: &ObjectModel,
+        occluders: &[(Vector3<f64>, Vector3<f64>)],
+        at: Vector3<f64>,
+        yaws: &[f64],
+    ) {
         let camera_from_world = camera_from_world();
         let up = camera_from_world.rotation * Vector3::z();
-        for yaw in [-0.4_f64, 0.0, 0.35] {
+        for &yaw in yaws {
             let truth = camera_from_world
-                * Isometry3::new(
-                    Vector3::new(0.03, 0.12, 0.0),
-                    Vector3::z() * (-std::f64::consts::FRAC_PI_2 + yaw),
-                );
-            let points = rendered_view(&model, &door, &truth);
+                * Isometry3::new(at, Vector3::z() * (-std::f64::consts::FRAC_PI_2 + yaw));
+            let points = rendered_view(model, occluders, &truth);
             let mut tracker = ObjectTracker::new(model.clone(), TrackerParams::default()).unwrap();
-            assert!(tracker.symmetry().is_asymmetric());
             tracker.set_up_in_camera(&up);
             let detected = tracker.track(&points).unwrap().unwrap();
-            let e = pose_error(&model, &detected.camera_from_object, &truth).unwrap();
+            let e = pose_error(model, &detected.camera_from_object, &truth).unwrap();
             assert!(
                 e.translation_m < 0.005 && e.rotation_rad.to_degrees() < 2.0,
                 "yaw {yaw}: {e:?}"
@@ -2334,7 +2337,7 @@ mod tests {
         ObjectModel::from_description(&ObjectDescription {
             name: name.into(),
             mask_id: 1,
-            joint: "slide".into(),
+            joint: "fixed".into(),
             parent: String::new(),
             pieces: boxes
                 .iter()
@@ -2400,23 +2403,11 @@ mod tests {
         // sim's open_drawer seen demo at seed 1, registration proposed only the upside-down
         // pose, which `tests/grounding_sim.rs` covers; these views find the truth directly.)
         let (model, cabinet) = drawer_in_cabinet();
-        let camera_from_world = camera_from_world();
-        let up = camera_from_world.rotation * Vector3::z();
-        for yaw in [-0.35_f64, 0.0, 0.17] {
-            let truth = camera_from_world
-                * Isometry3::new(
-                    Vector3::new(-0.01, 0.1, 0.01),
-                    Vector3::z() * (-std::f64::consts::FRAC_PI_2 + yaw),
-                );
-            let points = rendered_view(&model, &cabinet, &truth);
-            let mut tracker = ObjectTracker::new(model.clone(), TrackerParams::default()).unwrap();
-            tracker.set_up_in_camera(&up);
-            let detected = tracker.track(&points).unwrap().unwrap();
-            let e = pose_error(&model, &detected.camera_from_object, &truth).unwrap();
-            assert!(
-                e.translation_m < 0.005 && e.rotation_rad.to_degrees() < 2.0,
-                "yaw {yaw}: {e:?}"
-            );
-        }
+        assert_first_detections_right(
+            &model,
+            &cabinet,
+            Vector3::new(-0.01, 0.1, 0.01),
+            &[-0.35, 0.0, 0.17],
+        );
     }
 }

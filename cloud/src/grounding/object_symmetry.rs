@@ -563,6 +563,45 @@ mod tests {
     }
 
     #[test]
+    fn a_board_cut_into_strips_turns_over_about_its_holes_mirror_axis_only() {
+        // A 9 × 9 × 2.5 cm board with a 1.8 × 1.5 cm hole off its centre towards +y, cut into 20
+        // strips along x (as the sim cuts its peg boards into prisms): the strips' inner faces
+        // take three quarters of the pieces' surface. The half turn about y maps the board onto
+        // itself; those about z and x move the hole.
+        let (half, height, strips) = (0.045, 0.025, 20);
+        let (hole_x, hole_y) = (0.009, (0.005, 0.02));
+        let width = 2.0 * half / f64::from(strips);
+        let mut pieces = Vec::new();
+        let mut slab = |x0: f64, x1: f64, y0: f64, y1: f64| {
+            pieces.push((
+                PieceShape::Box {
+                    half_extents: Vector3::new((x1 - x0) / 2.0, (y1 - y0) / 2.0, height / 2.0),
+                },
+                Isometry3::translation((x0 + x1) / 2.0, (y0 + y1) / 2.0, height / 2.0),
+            ));
+        };
+        for k in 0..strips {
+            let x0 = -half + width * f64::from(k);
+            let x1 = x0 + width;
+            if x1 <= -hole_x + 1e-9 || x0 >= hole_x - 1e-9 {
+                slab(x0, x1, -half, half);
+            } else {
+                slab(x0, x1, -half, hole_y.0);
+                slab(x0, x1, hole_y.1, half);
+            }
+        }
+        let board = ObjectSymmetry::of(&model(pieces)).unwrap();
+        let half_turn = |axis: Unit<Vector3<f64>>| {
+            let r = UnitQuaternion::from_axis_angle(&axis, std::f64::consts::PI);
+            board.discrete.iter().any(|d| d.angle_to(&r) < 1e-3)
+        };
+        assert!(half_turn(Vector3::y_axis()), "{board:?}");
+        assert!(!half_turn(Vector3::z_axis()), "{board:?}");
+        assert!(!half_turn(Vector3::x_axis()), "{board:?}");
+        assert_eq!(board.discrete.len(), 2, "{board:?}");
+    }
+
+    #[test]
     fn a_capsule_lying_along_x_turns_about_its_axis_and_over() {
         // The unseen fruit: a capsule of radius 2 cm and half-length 4 cm, its axis along x.
         let capsule = model(vec![(

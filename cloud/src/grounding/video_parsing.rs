@@ -31,18 +31,20 @@
 //! **Approach markers.** A held object may be brought to another without touching it (a cup
 //! poured into another from above its rim, a watering can over a plant): its interaction with
 //! that object is no contact, yet it is what the hand does with the object. For each hold (a
-//! hand–object interval) the candidates are the objects seen apart from the held object when
-//! the hold begins, at d₀; ε_a = `approach_extents` times the held object's extent (the largest
-//! diagonal of its cloud's bounding box over the demo: "brought next to it"), and a candidate's
-//! radius is r = min(ε_a, d₀ / 2) (one that starts nearer than 2 ε_a is brought next to the
-//! held object when it comes within half its first distance; one the held object starts against,
-//! a lid lifted off its pan, never is). When the held object has no kept ε interval with any of
-//! them in the hold (it is put on or against it, which the ε markers describe; a graze shorter
-//! than γ is no such interval), the candidate it comes nearest to, if within its r, gets an
-//! interval from the first frame within r (t_b of the marker equation with r for ε) to the end
-//! of the hold: what the held object does there until it is let go (a tilt, a pour) is the
-//! interaction, even where it moves away again. Objects not seen when the hold begins (contents hidden inside
-//! the held object) are no candidates. These intervals pass the γ filter like the others.
+//! hand–object interval) the candidates are the objects seen apart from the held object (at
+//! least ε off) when the hold begins, at d₀; ε_a = `approach_extents` times the held object's
+//! extent (the largest diagonal of its cloud's bounding box over the demo: "brought next to
+//! it"), and a candidate's radius is r = min(ε_a, d₀ / 2): one that starts nearer than 2 ε_a is
+//! brought next to the held object when it comes within half its first distance. One the held
+//! object starts against (a lid lifted off its pan) is no candidate: in depth noise its first
+//! distance is a few millimetres, and noise alone crosses half of that. When the held object
+//! has no kept ε interval with any of them in the hold (it is put on or against it, which the ε
+//! markers describe; a graze shorter than γ is no such interval), the candidate it comes
+//! nearest to, if within its r, gets an interval from the first frame within r (t_b of the
+//! marker equation with r for ε) to the end of the hold: what the held object does there until
+//! it is let go (a tilt, a pour) is the interaction, even where it moves away again. Objects
+//! not seen when the hold begins (contents hidden inside the held object) are no candidates.
+//! These intervals pass the γ filter like the others.
 //!
 //! **Tool sweeps.** A held tool may push several small objects at once towards a region (a
 //! brush sweeping crumbs onto a dustpan mark, a spatula pushing pieces into a pan): each small
@@ -984,7 +986,7 @@ impl VideoParser {
                         .iter()
                         .any(|&(o, b, t)| o == e && b <= h_e && t >= h_b)
                 };
-                // The candidates: objects seen apart from it as the hold begins.
+                // The candidates: objects seen apart from it (at least ε off) as the hold begins.
                 let candidates: Vec<&Pair> = self
                     .pairs
                     .iter()
@@ -993,7 +995,7 @@ impl VideoParser {
                     .filter(|p| {
                         p.distances_m
                             .get(h_b)
-                            .is_some_and(|d0| d0.is_finite() && *d0 > 0.0)
+                            .is_some_and(|d0| d0.is_finite() && *d0 >= self.params.epsilon_m)
                     })
                     .collect();
                 // Put on or against one of them: the ε markers describe it.
@@ -1453,6 +1455,27 @@ mod tests {
         assert_eq!(join(&[(0, 3), (5, 7)], &[None; 8]), vec![(0, 3), (5, 7)]);
     }
 
+    /// Spans (a, b, t_b, t_e) with owned names.
+    fn owned(spans: &[(&str, &str, u64, u64)]) -> Vec<(String, String, u64, u64)> {
+        spans
+            .iter()
+            .map(|&(a, b, t_b, t_e)| (a.to_owned(), b.to_owned(), t_b, t_e))
+            .collect()
+    }
+
+    /// The intervals `parser_with(distances, openings)` finds, as (a, b, t_b, t_e).
+    fn parsed_spans(
+        distances: &[(&str, &str, Vec<f64>)],
+        openings: Vec<f64>,
+    ) -> Vec<(String, String, u64, u64)> {
+        parser_with(distances, openings)
+            .finish()
+            .unwrap()
+            .into_iter()
+            .map(|i| (i.a, i.b, i.begin_frame, i.end_frame))
+            .collect()
+    }
+
     /// A parser over gripper, source, target and a distractor with given distances per pair.
     fn parser_with(distances: &[(&str, &str, Vec<f64>)], openings: Vec<f64>) -> VideoParser {
         let labels: BTreeMap<u16, String> =
@@ -1495,8 +1518,8 @@ mod tests {
             0.1, 0.1, 0.1, 0.1, 0.08, 0.06, 0.03, 0.05, 0.08, 0.08, 0.04, 0.03,
         ];
         let to_vase = vec![0.2, 0.2, 0.2, 0.2, 0.2, 0.1, 0.045, 0.1, 0.2, 0.2, 0.2, 0.2];
-        let spans_of = |vase: Vec<f64>, target: Vec<f64>| -> Vec<(String, String, u64, u64)> {
-            parser_with(
+        let spans_of = |vase: Vec<f64>, target: Vec<f64>| {
+            parsed_spans(
                 &[
                     ("gripper", "source", grip.clone()),
                     ("source", "target", target),
@@ -1504,11 +1527,6 @@ mod tests {
                 ],
                 openings.clone(),
             )
-            .finish()
-            .unwrap()
-            .into_iter()
-            .map(|i| (i.a, i.b, i.begin_frame, i.end_frame))
-            .collect()
         };
         let poured = vec![
             ("gripper".to_owned(), "source".to_owned(), 2, 11),
@@ -1529,19 +1547,12 @@ mod tests {
         // Put down on the target (a contact in the hold): only the ε interval of the contact.
         let mut placed = to_target;
         placed[8..].fill(0.005);
-        let intervals = parser_with(
-            &[("gripper", "source", grip), ("source", "target", placed)],
-            openings,
-        )
-        .finish()
-        .unwrap();
-        let spans: Vec<(&str, &str, u64, u64)> = intervals
-            .iter()
-            .map(|i| (i.a.as_str(), i.b.as_str(), i.begin_frame, i.end_frame))
-            .collect();
         assert_eq!(
-            spans,
-            [("gripper", "source", 2, 11), ("source", "target", 8, 11)]
+            parsed_spans(
+                &[("gripper", "source", grip), ("source", "target", placed)],
+                openings
+            ),
+            owned(&[("gripper", "source", 2, 11), ("source", "target", 8, 11)])
         );
     }
 
@@ -1559,22 +1570,15 @@ mod tests {
         let cabinet = vec![
             0.05, 0.018, 0.015, 0.012, 0.03, 0.05, 0.05, 0.05, 0.05, 0.05, 0.1, 0.1,
         ];
-        let intervals = parser_with(
-            &[
-                ("gripper", "source", drawer),
-                ("gripper", "target", cabinet),
-            ],
-            openings,
-        )
-        .finish()
-        .unwrap();
-        let spans: Vec<(&str, &str, u64, u64)> = intervals
-            .iter()
-            .map(|i| (i.a.as_str(), i.b.as_str(), i.begin_frame, i.end_frame))
-            .collect();
         assert_eq!(
-            spans,
-            [("gripper", "target", 3, 4), ("gripper", "source", 3, 9)]
+            parsed_spans(
+                &[
+                    ("gripper", "source", drawer),
+                    ("gripper", "target", cabinet)
+                ],
+                openings
+            ),
+            owned(&[("gripper", "target", 3, 4), ("gripper", "source", 3, 9)])
         );
     }
 
