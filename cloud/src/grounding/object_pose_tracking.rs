@@ -578,14 +578,15 @@ impl ObjectTracker {
                 starts.push(self.screened(view.as_ref(), c));
             }
         };
-        let best = |starts: &Vec<Start>| {
+        let best_start = |starts: &Vec<Start>| {
             starts
                 .iter()
                 .max_by(|a, b| a.score.total_cmp(&b.score))
                 .copied()
         };
         // The fitness of the best-scoring start.
-        let best_fitness = |starts: &Vec<Start>| best(starts).map_or(0.0, |s| s.estimate.fitness);
+        let best_fitness =
+            |starts: &Vec<Start>| best_start(starts).map_or(0.0, |s| s.estimate.fitness);
         for seed in 0..self.params.hypotheses.max(1) {
             let mut global_params = self.register_params(NormalOrientation::Unoriented).global;
             global_params.seed = seed;
@@ -620,7 +621,7 @@ impl ObjectTracker {
         // that fits but would stand in front of what the camera saw does not explain it: a
         // closed drawer shows its front and rims, which fit the drawer turned upside down
         // about its front, and no RANSAC hypothesis may lie near the right pose.
-        if best(&starts)
+        if best_start(&starts)
             .is_none_or(|b| b.estimate.fitness < EXPLAINING_FITNESS || b.hidden > EXPLAINING_HIDDEN)
         {
             let observed_centroid = fmimic_shared::geometry::centroid(points_in_camera).ok_or(

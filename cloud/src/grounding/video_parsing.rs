@@ -324,19 +324,22 @@ pub fn join_grasp_gaps(
 }
 
 /// Hand–object markers `[t_b, t_e]` (in order) whose grasp outlasts its ε contact: when the
-/// fingers closed on the object in an interval (`grasped(t_b, t_e)`), were stopped by it
-/// (their narrowest opening w over it wider than `tolerance_m`: fingers that close on nothing
-/// shut) and are still closed at its t_e, the object is still in the hand; the hand hides the
-/// part it holds (a drawer pulled by its handle shows only its front, 4 cm behind the
-/// fingers). t_e moves on to the release, the first frame the fingers open wider than w +
-/// `tolerance_m` (the same frame [`grip_markers`] ends a grasp at), or to the last frame when
-/// they never do, though not past the next interval's t_b. A push with closed fingers, and
-/// fingers that opened before t_e, keep their markers.
+/// fingers closed on the object in an interval (`grasped(t_b, t_e)`, and `closed_on(t)` at the
+/// first frame t they are within `tolerance_m` of their narrowest opening w over it: the object
+/// is the one they closed on, not one they passed near), were stopped by it (w wider than
+/// `tolerance_m`: fingers that close on nothing shut) and are still closed at its t_e, the
+/// object is still in the hand; the hand hides the part it holds (a drawer pulled by its
+/// handle shows only its front, 4 cm behind the fingers). t_e moves on to the release, the
+/// first frame the fingers open wider than w + `tolerance_m` (the same frame [`grip_markers`]
+/// ends a grasp at), or to the last frame when they never do, though not past the next
+/// interval's t_b. A push with closed fingers, and fingers that opened before t_e, keep their
+/// markers.
 pub fn hold_to_release(
     markers: &[(usize, usize)],
     openings: &[Option<f64>],
     tolerance_m: f64,
     grasped: impl Fn(usize, usize) -> bool,
+    closed_on: impl Fn(usize) -> bool,
 ) -> Vec<(usize, usize)> {
     let known = |range: std::ops::Range<usize>| {
         range.filter_map(|t| openings.get(t).copied().flatten().map(|w| (t, w)))
@@ -352,7 +355,15 @@ pub fn hold_to_release(
             .fold(f64::INFINITY, f64::min);
         let closed = |w: f64| w <= narrowest + tolerance_m;
         let held_at_end = openings.get(t_e).copied().flatten().is_some_and(closed);
-        if last <= t_e || !held_at_end || narrowest <= tolerance_m || !grasped(t_b, t_e) {
+        let closed_on_it = known(t_b..t_e + 1)
+            .find(|(_, w)| closed(*w))
+            .is_some_and(|(t, _)| closed_on(t));
+        if last <= t_e
+            || !held_at_end
+            || narrowest <= tolerance_m
+            || !grasped(t_b, t_e)
+            || !closed_on_it
+        {
             continue;
         }
         out[k].1 = known(t_e + 1..last + 1)
@@ -933,25 +944,10 @@ impl VideoParser {
                     )
                 };
                 markers = join_grasp_gaps(&markers, &self.openings, tolerance, grasped);
-                // The object the fingers closed on, not one they passed near as they did: the
-                // nearest to the hand at the first frame they are closed.
+                // The object the fingers closed on is the nearest to the hand then.
                 let held = pair.a.max(pair.b);
-                let closed_on_this = |t_b: usize, t_e: usize| {
-                    let narrowest = (t_b..=t_e)
-                        .filter_map(|t| self.openings.get(t).copied().flatten())
-                        .fold(f64::INFINITY, f64::min);
-                    (t_b..=t_e)
-                        .find(|&t| {
-                            self.openings
-                                .get(t)
-                                .copied()
-                                .flatten()
-                                .is_some_and(|w| w <= narrowest + tolerance)
-                        })
-                        .is_some_and(|t| nearest_to_hand.get(t).copied().flatten() == Some(held))
-                };
-                markers = hold_to_release(&markers, &self.openings, tolerance, |b, e| {
-                    grasped(b, e) && closed_on_this(b, e)
+                markers = hold_to_release(&markers, &self.openings, tolerance, grasped, |t| {
+                    nearest_to_hand.get(t).copied().flatten() == Some(held)
                 });
             }
             for (t_b, t_e) in markers {
@@ -1119,11 +1115,11 @@ pub fn without_joint_contacts(
             .iter()
             .any(|o| !o.parent.is_empty() && o.name == part && o.parent == body)
     };
-    let other = |c: &ContactInterval, e: &str| -> Option<String> {
+    fn other<'c>(c: &'c ContactInterval, e: &str) -> Option<&'c str> {
         (c.a == e)
-            .then(|| c.b.clone())
-            .or_else(|| (c.b == e).then(|| c.a.clone()))
-    };
+            .then_some(c.b.as_str())
+            .or_else(|| (c.b == e).then_some(c.a.as_str()))
+    }
     // Whether `c` is an entity's contact with a body while it touches a part of that body.
     let on_a_part = |c: &ContactInterval| {
         [(&c.a, &c.b), (&c.b, &c.a)]
@@ -1132,7 +1128,7 @@ pub fn without_joint_contacts(
                 intervals.iter().any(|d| {
                     d.begin_frame <= c.end_frame
                         && c.begin_frame <= d.end_frame
-                        && other(d, entity).is_some_and(|part| jointed(&part, body))
+                        && other(d, entity).is_some_and(|part| jointed(part, body))
                 })
             })
     };
@@ -1393,8 +1389,9 @@ mod tests {
             let o = o.to_vec();
             move |b: usize, e: usize| closes_on(&d, &o, (b, e), tol, near)
         };
-        let release =
-            |m: &[(usize, usize)], o: &[Option<f64>]| hold_to_release(m, o, tol, grasped(o));
+        let release = |m: &[(usize, usize)], o: &[Option<f64>]| {
+            hold_to_release(m, o, tol, grasped(o), |_| true)
+        };
         assert_eq!(release(&[(0, 5)], &openings), vec![(0, 9)]);
         // Still closed at the last frame: the hold lasts to it.
         assert_eq!(release(&[(0, 5)], &openings[..8]), vec![(0, 7)]);
