@@ -184,6 +184,16 @@ fn a_closed_drawer_is_tracked_the_right_way_up() {
 }
 
 #[test]
+fn a_board_with_a_star_hole_is_tracked_the_right_way_round() {
+    // peg_insertion seen, seed 1: the board's hole is a five-pointed star. Its plate is cut
+    // into strips around the hole, and the sim once dropped one strip's material beside it (a
+    // 3.4 × 16 mm wedge, `geometry2d._material_between`). On that board the track was turned
+    // half about x, 24.9 mm and 180° off in every frame. With the plate whole: 0.1 / 0.3 mm and
+    // 0.2 / 0.2° median / p95.
+    assert_tracked_within_targets("peg_insertion", "seen", 1, "board");
+}
+
+#[test]
 fn task_recognition_finds_the_lid_on_the_saucepan() {
     use fmimic_shared::model::RelationKind;
     let path = record("take_lid_off_saucepan", 1, 5.0);

@@ -124,11 +124,30 @@ def plate_trapezoids(pieces: list[Polygon], half: float, min_size: float = 2e-4)
                 merged.append([lo, hi])
         bottom = (-half, -half)
         for lo, hi in merged + [[(half, half), None]]:
-            if max(lo[0] - bottom[0], lo[1] - bottom[1]) > min_size and min(lo[0] - bottom[0], lo[1] - bottom[1]) > -1e-9:
-                out.append(np.array([[a, bottom[0]], [b, bottom[1]], [b, lo[1]], [a, lo[0]]]))
+            piece = _material_between(a, b, bottom, lo, min_size)
+            if piece is not None:
+                out.append(piece)
             if hi is not None:
                 bottom = hi
     return out
+
+
+def _material_between(a: float, b: float, bottom, top, min_size: float) -> Polygon | None:
+    """The material of the strip a ≤ x ≤ b between the line `bottom` and the line `top` (each
+    its (y at a, y at b)), where `top` is above it: a trapezoid, or a triangle where the two
+    lines cross inside the strip (a crossing closer than `min_size` to a cut is no cut of its
+    own, and the gap closes there; dropping the strip took the material on its open side with
+    it, 3.4 mm by 16 mm beside a star's hole). None when no part is `min_size` thick."""
+    ga, gb = top[0] - bottom[0], top[1] - bottom[1]
+    if max(ga, gb) <= min_size:
+        return None
+    if min(ga, gb) > -1e-9:
+        return np.array([[a, bottom[0]], [b, bottom[1]], [b, top[1]], [a, top[0]]])
+    x0 = a + (b - a) * ga / (ga - gb)
+    y0 = bottom[0] + (bottom[1] - bottom[0]) * (x0 - a) / (b - a)
+    if ga > 0:
+        return np.array([[a, bottom[0]], [x0, y0], [a, top[0]]])
+    return np.array([[x0, y0], [b, bottom[1]], [b, top[1]]])
 
 
 def prism(poly: Polygon, z0: float, z1: float) -> np.ndarray:

@@ -28,6 +28,12 @@ def test_plate_is_square_minus_grown_peg(name):
     in_plate = _inside_union(traps, pts)
     # Every sample is in exactly one of hole / plate, up to samples on shared boundaries.
     assert np.mean(in_hole == in_plate) < 0.003
+    # Densely about the hole, where the plate is cut finest: no part of the plate is missing
+    # (a star's plate once lacked a 3.4 × 16 mm wedge beside its hole: 1 % of these samples)
+    # but slivers under the 0.2 mm cut size (0.05 %, 1.2 mm² of this 5 × 5 cm window).
+    near = rng.uniform(-0.025, 0.025, size=(40000, 2))
+    neither = ~_inside_union(grown, near) & ~_inside_union(traps, near)
+    assert neither.sum() <= 20, f"{neither.sum()} samples in neither hole nor plate"
     # The peg fits: every peg point is in the hole, with the clearance to spare.
     peg_pts = np.vstack([p for p in pieces])
     assert _inside_union(grown, peg_pts * 0.999).all()
