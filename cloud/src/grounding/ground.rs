@@ -493,14 +493,27 @@ pub fn ground(
                 }
             }
             tracker.resolve_near_turns(&clouds[i], &scenes, &mut track);
-            // A part on a slide joint, or fixed, never turns (a static camera without poses).
-            if cannot_turn(candidates[i]) {
-                tracker.hold_orientation(&clouds[i], &hand_clouds, &mut track, |frame| {
-                    camera_poses
-                        .get(&frame)
-                        .copied()
-                        .unwrap_or_else(Isometry3::identity)
-                });
+            // A part on a slide joint never turns, and a fixed one never moves (a static camera
+            // without poses).
+            let world_from_camera = |frame| {
+                camera_poses
+                    .get(&frame)
+                    .copied()
+                    .unwrap_or_else(Isometry3::identity)
+            };
+            match candidates[i].joint.as_str() {
+                "fixed" => {
+                    tracker.hold_pose(&clouds[i], &hand_clouds, &mut track, world_from_camera);
+                }
+                "slide" => {
+                    tracker.hold_orientation(
+                        &clouds[i],
+                        &hand_clouds,
+                        &mut track,
+                        world_from_camera,
+                    );
+                }
+                _ => {}
             }
             Ok(TrackedObject {
                 candidate: i,

@@ -1140,6 +1140,38 @@ impl ObjectTracker {
         Some(held)
     }
 
+    /// A fixed part neither turns nor moves: [`hold_orientation`](Self::hold_orientation), then
+    /// one position for the whole track, the per-axis median over the tracked frames of the
+    /// world position of the symmetry centre (a mark 1 mm thick on the table, in 5 mm depth
+    /// noise, slid up to 23 mm along it from frame to frame, and 44 mm in its first frame).
+    /// Returns the pose held (`world_from_object`), if any.
+    pub fn hold_pose(
+        &self,
+        clouds: &[(u64, Vec<Point3<f64>>)],
+        hand: &std::collections::BTreeMap<u64, Vec<Point3<f64>>>,
+        track: &mut [(u64, PoseEstimate)],
+        world_from_camera: impl Fn(u64) -> Isometry3<f64>,
+    ) -> Option<Isometry3<f64>> {
+        let held = self.hold_orientation(clouds, hand, track, &world_from_camera)?;
+        let center = self.symmetry.center_in_object;
+        let centres: Vec<Point3<f64>> = track
+            .iter()
+            .map(|(frame, e)| world_from_camera(*frame) * (e.camera_from_object * center))
+            .collect();
+        let median = |k: usize| {
+            let mut v: Vec<f64> = centres.iter().map(|c| c[k]).collect();
+            v.sort_by(f64::total_cmp);
+            v[v.len() / 2]
+        };
+        let centre_in_world = Point3::new(median(0), median(1), median(2));
+        let world_from_object =
+            Isometry3::from_parts((centre_in_world - held * center).into(), held);
+        for (frame, e) in track.iter_mut() {
+            e.camera_from_object = world_from_camera(*frame).inverse() * world_from_object;
+        }
+        Some(world_from_object)
+    }
+
     /// The observed points of `points` (the demonstrator's) that a model at
     /// `camera_from_object` would hold inside it, deeper than [`PENETRATION_M`] below the
     /// surface (the nearest model point's outward face normal tells the side).
@@ -2084,6 +2116,83 @@ mod tests {
             None
         );
         assert_eq!(split, before);
+    }
+
+    #[test]
+    fn a_fixed_part_keeps_the_position_most_frames_agree_on() {
+        let model = l_object();
+        let tracker = ObjectTracker::new(model.clone(), TrackerParams::default()).unwrap();
+        let world_from_object = Isometry3::from_parts(
+            Translation3::new(0.02, -0.01, 0.0),
+            UnitQuaternion::from_euler_angles(0.0, 0.0, 0.8),
+        );
+        let world_from_camera = |frame: u64| {
+            Isometry3::from_parts(
+                Translation3::new(0.0, 0.0, 0.6),
+                UnitQuaternion::from_euler_angles(std::f64::consts::PI, 0.035 * frame as f64, 0.0),
+            )
+        };
+        let truth: Vec<Isometry3<f64>> = (0..11)
+            .map(|k| world_from_camera(k as u64).inverse() * world_from_object)
+            .collect();
+        // Four frames slid 10 to 40 mm, their views too poor to refit (none at all); the rest
+        // within 0.5 mm.
+        let slid = [(2usize, 0.01), (5, 0.04), (6, -0.02), (9, 0.03)];
+        let clouds: Vec<(u64, Vec<Point3<f64>>)> = truth
+            .iter()
+            .enumerate()
+            .map(|(k, t)| {
+                let points = if slid.iter().any(|(s, _)| *s == k) {
+                    Vec::new()
+                } else {
+                    view(&model, t)
+                };
+                (k as u64, points)
+            })
+            .collect();
+        let mut track: Vec<(u64, PoseEstimate)> = truth
+            .iter()
+            .enumerate()
+            .map(|(k, t)| {
+                let off = slid
+                    .iter()
+                    .find(|(s, _)| *s == k)
+                    .map_or(0.0005, |(_, d)| *d);
+                let pose = Isometry3::translation(off, 0.0, 0.0) * t;
+                (
+                    k as u64,
+                    PoseEstimate {
+                        camera_from_object: pose,
+                        fitness: 0.9,
+                        inlier_rmse_m: 0.001,
+                        observed_points: 100,
+                    },
+                )
+            })
+            .collect();
+        let mut turned_only = track.clone();
+        tracker.hold_orientation(
+            &clouds,
+            &BTreeMap::new(),
+            &mut turned_only,
+            world_from_camera,
+        );
+        let error = |e: &PoseEstimate, t| pose_error(&model, &e.camera_from_object, t).unwrap();
+        assert!(error(&turned_only[5].1, &truth[5]).translation_m > 0.03);
+        let held = tracker
+            .hold_pose(&clouds, &BTreeMap::new(), &mut track, world_from_camera)
+            .unwrap();
+        assert!(
+            (held.translation.vector - world_from_object.translation.vector).norm() < 0.001,
+            "{held:?}"
+        );
+        for ((frame, e), t) in track.iter().zip(&truth) {
+            let error = error(e, t);
+            assert!(
+                error.translation_m < 0.001 && error.rotation_rad < 0.01,
+                "frame {frame}: {error:?}"
+            );
+        }
     }
 
     #[test]
