@@ -117,7 +117,12 @@ fn learn_and_validate(
     progress: &mut dyn FnMut(&str),
 ) -> Result<bool> {
     let t0 = Instant::now();
-    let demos = record_demos(demos_dir, task, options.demos, options.format)?;
+    let demos = record_demos(
+        demos_dir,
+        task,
+        &(0..options.demos as u64).collect::<Vec<_>>(),
+        options.format,
+    )?;
     row.record_s = t0.elapsed().as_secs_f64();
     progress(&format!(
         "{task}: {} demo(s) recorded ({:.1} s); grounding and learning",

@@ -107,6 +107,17 @@ pub fn learn_demos(
         .iter()
         .map(|p| ground_for_learning(p, task, reasoner))
         .collect::<Result<_>>()?;
+    learn_grounded(&grounded, reasoner)
+}
+
+/// Learns a task from demos already grounded (`ground_for_learning`).
+pub fn learn_grounded(
+    grounded: &[GroundedInput],
+    reasoner: &dyn Reasoner,
+) -> Result<(LearnedTask, LearnSummary)> {
+    if grounded.is_empty() {
+        bail!("no grounded demo given");
+    }
     let inputs: Vec<DemoInput<'_>> = grounded
         .iter()
         .map(|g| DemoInput {
@@ -125,7 +136,7 @@ pub fn learn_demos(
     timing_s.insert("learning".into(), learned.timing_s);
     let summary = LearnSummary {
         task_text: learned.plan.task_text.clone(),
-        demos: paths.len(),
+        demos: grounded.len(),
         subtasks: learned.plan.subtasks.clone(),
         skills: learned
             .skills

@@ -67,7 +67,7 @@ pub fn run(data_dir: &Path, args: &LearnBenchArgs) -> Result<Vec<LearnBenchRow>>
     let dir = data_dir.join("bench").join("demos");
     let mut rows = Vec::with_capacity(args.tasks.len());
     for task in &args.tasks {
-        let demos = record_demos(&dir, task, 1, format)?;
+        let demos = record_demos(&dir, task, &[0], format)?;
         let grounded = ground_for_learning(&demos[0], None, &reasoner)?;
         let input = DemoInput {
             demo: &grounded.demo,

@@ -273,8 +273,12 @@ impl Drop for LocalFleet {
 #[derive(Debug, Clone, Serialize)]
 pub struct RunRow {
     pub seed: u64,
+    /// Whether the task was done: the sim's success predicate (ground truth); false when the
+    /// sim could not be asked.
     pub success: bool,
-    /// Why the run failed or was refused, when it did not succeed.
+    /// What the robot's report said: success or not.
+    pub reported_success: bool,
+    /// The report's failure reason, or why the run was refused.
     pub error: Option<String>,
     /// Corrections over all subtasks.
     pub corrections: u32,
@@ -288,7 +292,8 @@ impl RunRow {
         match result {
             RunResult::Report(report) => Self {
                 seed,
-                success: report.outcome == RunOutcome::Success,
+                success: report.sim_success.unwrap_or(false),
+                reported_success: report.outcome == RunOutcome::Success,
                 error: match &report.outcome {
                     RunOutcome::Success => None,
                     RunOutcome::Failure { reason } => Some(reason.clone()),
@@ -299,6 +304,7 @@ impl RunRow {
             RunResult::Refused { reason } => Self {
                 seed,
                 success: false,
+                reported_success: false,
                 error: Some(format!("the edge refused the run: {reason}")),
                 corrections: 0,
                 duration_s: elapsed_s,

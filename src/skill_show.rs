@@ -12,7 +12,7 @@ use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 
 use fmimic_cloud::bank::Bank;
 use fmimic_shared::geometry::PinholeIntrinsics;
-use fmimic_shared::model::{ObjectProperties, Skill};
+use fmimic_shared::model::{GoalRelation, ObjectProperties, Skill, SkillContent, SubtaskGoal};
 use fmimic_shared::render::{
     InteractionView, ViewKeypointFrame, ViewObject, ViewPath, palette, render_interaction,
     write_png,
@@ -289,6 +289,53 @@ pub fn write_view(bank: &Bank, skill: &Skill, png: &Path) -> Result<ViewLayout> 
     Ok(layout)
 }
 
+/// A skill's goal in words (`fmimic_shared::model::goal`).
+pub fn goal_line(goal: Option<&SubtaskGoal>, c: &SkillContent) -> String {
+    let Some(g) = goal else {
+        return "none (learned before goals were)".into();
+    };
+    let p = g.position_m.map(|x| x * 1e3);
+    let s = g.spread_m.map(|x| x * 1e3);
+    let (what, axes) = if g.about_axis {
+        ("(r, -, z)", "about its axis")
+    } else {
+        ("(x, y, z)", "in its frame")
+    };
+    let held = if g.holding { "held" } else { "let go" };
+    match g.relation {
+        GoalRelation::Holding => format!("the fingers hold the {}", c.master.name),
+        GoalRelation::SlaveInMaster => format!(
+            "the {} at {what} = ({:.1}, {:.1}, {:.1}) ± ({:.1}, {:.1}, {:.1}) mm from the {} \
+             {axes}, tilted {:.1} ± {:.1}°, {held} ({} demos)",
+            c.slave.name,
+            p[0],
+            p[1],
+            p[2],
+            s[0],
+            s[1],
+            s[2],
+            c.master.name,
+            g.angle_rad.to_degrees(),
+            g.angle_spread_rad.to_degrees(),
+            g.demos
+        ),
+        GoalRelation::HeldDisplacement => format!(
+            "the {} moved by {what} = ({:.1}, {:.1}, {:.1}) ± ({:.1}, {:.1}, {:.1}) mm {axes} \
+             at its grasp, turned {:.1} ± {:.1}°, {held} ({} demos)",
+            c.master.name,
+            p[0],
+            p[1],
+            p[2],
+            s[0],
+            s[1],
+            s[2],
+            g.angle_rad.to_degrees(),
+            g.angle_spread_rad.to_degrees(),
+            g.demos
+        ),
+    }
+}
+
 pub fn cli(data_dir: &Path, args: ShowArgs) -> Result<()> {
     let bank = crate::bank_cli::open_bank(data_dir, None)?;
     let (id, version) = parse(&args.skill)?;
@@ -316,6 +363,7 @@ pub fn cli(data_dir: &Path, args: ShowArgs) -> Result<()> {
                 .as_ref()
                 .map_or("none".to_owned(), |p| p.family.clone())
         );
+        println!("  goal: {}", goal_line(c.goal.as_ref(), c));
     }
     if let Some(png) = &args.png {
         let layout = write_view(&bank, &skill, png)?;

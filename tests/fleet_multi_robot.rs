@@ -113,6 +113,8 @@ fn a_skill_learned_once_reaches_every_edge_and_runs_on_every_robot() {
             .collect();
         assert_eq!(used.len(), skills.len(), "{report:?}");
         assert_eq!(report.outcome, RunOutcome::Success, "{r}: {report:?}");
+        // The sim's predicate is recorded beside the report's own outcome and agrees.
+        assert_eq!(report.sim_success, Some(true), "{r}: {report:?}");
         reports.push(report);
     }
 

@@ -59,6 +59,7 @@ fn grasp(skill_id: &str, task: &str) -> SkillRecord {
             symmetries: BTreeMap::new(),
             mating_turns: BTreeMap::new(),
             gathered: vec![],
+            goal: None,
         },
     }
 }

@@ -186,6 +186,7 @@ mod tests {
             }],
             step_timings_s: BTreeMap::new(),
             log: None,
+            sim_success: None,
         }
     }
 

@@ -222,6 +222,7 @@ pub fn generate(seed: u64, index: u64) -> SyntheticSkill {
         symmetries: Default::default(),
         mating_turns: Default::default(),
         gathered: Vec::new(),
+        goal: None,
     };
     SyntheticSkill {
         skill_id: format!("synth-{seed}-{index}"),

@@ -11,7 +11,7 @@ use nalgebra::Isometry3;
 
 use fmimic_shared::model::{
     GroundedDemo, KeypointFrame, ObjectMesh, ObjectProperties, Phase, Plan, Segment, SkillContent,
-    Symmetry,
+    SubtaskGoal, Symmetry,
 };
 use fmimic_shared::reasoner::{GraspGroupingRequest, Reasoner, ReasonerError};
 use fmimic_shared::validate::Validate;
@@ -34,6 +34,7 @@ use super::object_symmetry::{
     common_symmetry, model_flip, model_symmetry, model_yaw_copies, model_yaw_copy,
 };
 use super::reach::{ReachParams, with_reach_segment};
+use super::subtask_goal::manipulation_goal;
 use super::symmetric_turn::{
     align_copies, align_to_first, lone_half_turn, mating_turn, turns_about_z,
 };
@@ -408,6 +409,7 @@ fn learn_prepared(
                     symmetries: symmetries_of(&[&segment.master]),
                     mating_turns: BTreeMap::new(),
                     gathered: vec![],
+                    goal: Some(SubtaskGoal::holding(grasps.len() as u32)),
                 };
                 skills.push(LearnedSkill {
                     skill_id: id(&segment.text, skills.len()),
@@ -701,6 +703,7 @@ fn manipulation_skill(
         object: object.name.clone(),
         object_from_keypoint: pose,
     };
+    let goal = manipulation_goal(demos, &outlier_demos, &symmetries, release_after);
     let content = SkillContent {
         task_text: task_text.to_owned(),
         subtask_text: text.to_owned(),
@@ -727,6 +730,7 @@ fn manipulation_skill(
         symmetries,
         mating_turns: BTreeMap::new(),
         gathered,
+        goal,
     };
     Ok(LearnedSkill {
         skill_id,

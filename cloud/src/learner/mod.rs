@@ -16,6 +16,7 @@ pub mod manipulation_constraints;
 pub mod object_properties;
 pub mod object_symmetry;
 pub mod reach;
+pub mod subtask_goal;
 pub mod symmetric_turn;
 
 pub use error::LearnError;

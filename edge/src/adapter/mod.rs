@@ -10,6 +10,6 @@ mod open_loop_plan;
 
 pub use error::AdaptError;
 pub use open_loop_plan::{
-    AdaptParams, OpenLoopPlan, RobotStep, SceneObject, plan_open_loop, scene_symmetry,
+    AdaptParams, OpenLoopPlan, RobotStep, SceneObject, plan_open_loop, scene_symmetry, skill_frame,
     skill_trajectory,
 };

@@ -113,7 +113,7 @@ struct Held {
 
 /// The scene object `name` as `skill` sees it: in its canonical frame when the skill's learner
 /// found the object rotationally symmetric (its keypoint frames are in that frame).
-fn find(
+pub fn skill_frame(
     scene: &[SceneObject],
     skill_id: &str,
     skill: &SkillContent,
@@ -274,7 +274,7 @@ pub fn plan_open_loop(
         skill_starts.push(out.steps.len());
         match skill.phase {
             Phase::Grasp => {
-                let object = find(scene, skill_id, skill, &skill.master.name)?;
+                let object = skill_frame(scene, skill_id, skill, &skill.master.name)?;
                 let region =
                     skill
                         .grasp_regions
@@ -324,7 +324,7 @@ pub fn plan_open_loop(
                         skill_id: skill_id.clone(),
                         slave: skill.master.name.clone(),
                     })?;
-                let object = find(scene, skill_id, skill, &skill.master.name)?;
+                let object = skill_frame(scene, skill_id, skill, &skill.master.name)?;
                 let master = object
                     .properties
                     .clone()
@@ -357,8 +357,8 @@ pub fn plan_open_loop(
                         skill_id: skill_id.clone(),
                         slave: skill.slave.name.clone(),
                     })?;
-                let target = find(scene, skill_id, skill, &skill.master.name)?;
-                let tool = find(scene, skill_id, skill, &skill.slave.name)?;
+                let target = skill_frame(scene, skill_id, skill, &skill.master.name)?;
+                let tool = skill_frame(scene, skill_id, skill, &skill.slave.name)?;
                 let keypoint = |i: u32| {
                     skill
                         .keypoint_frames

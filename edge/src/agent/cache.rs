@@ -362,6 +362,7 @@ mod tests {
             subtasks: vec![],
             step_timings_s: BTreeMap::new(),
             log: None,
+            sim_success: None,
         };
         {
             let mut c = SkillCache::open(&path).unwrap();

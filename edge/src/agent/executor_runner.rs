@@ -45,7 +45,8 @@ impl SkillSource for SkillCache {
 pub struct ExecutorRunner {
     pub params: ExecutorParams,
     pub reasoner: Box<dyn Reasoner>,
-    /// Ask the bridge's success predicate at the end (a sim robot only).
+    /// Ask the bridge's success predicate at the end (a sim robot only) and record it in the
+    /// report's `sim_success`, beside the executor's own outcome.
     pub query_success: bool,
     /// The text encoder of retrieval step I (BM25 when None).
     pub embedder: Option<Box<dyn TextEmbedder>>,
@@ -135,6 +136,7 @@ impl TaskRunner for ExecutorRunner {
             subtasks: Vec::new(),
             step_timings_s: BTreeMap::new(),
             log: None,
+            sim_success: None,
         };
         // P_o of the objects present, from perception (none from a bridge that predates it).
         let perceived = match perceived_properties(robot) {
@@ -156,20 +158,12 @@ impl TaskRunner for ExecutorRunner {
             }
             Err(e) => failure(e.to_string()),
         };
-        if self.query_success && report.outcome == RunOutcome::Success {
+        // The sim's predicate goes beside the executor's own outcome, never in its place: the
+        // report says what the robot saw, and an evaluation compares the two.
+        if self.query_success {
             match robot.query_success() {
-                Ok(true) => {}
-                Ok(false) => {
-                    report.outcome = RunOutcome::Failure {
-                        reason: "the run finished but the task's success predicate does not hold"
-                            .into(),
-                    }
-                }
-                Err(e) => {
-                    report.outcome = RunOutcome::Failure {
-                        reason: format!("asking the success predicate: {e}"),
-                    }
-                }
+                Ok(truth) => report.sim_success = Some(truth),
+                Err(e) => log::warn!("run {}: asking the success predicate: {e}", report.run_id),
             }
         }
         report

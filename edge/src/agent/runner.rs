@@ -231,6 +231,7 @@ impl TaskRunner for OpenLoopRunner {
             outcome,
             step_timings_s: timings,
             log: None,
+            sim_success: None,
         }
     }
 }

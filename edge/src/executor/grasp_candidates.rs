@@ -171,6 +171,7 @@ pub(crate) mod tests {
             symmetries: Default::default(),
             mating_turns: Default::default(),
             gathered: Vec::new(),
+            goal: None,
         }
     }
 

@@ -15,7 +15,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
 use fmimic_shared::model::{
-    ObjectProperties, Phase, RunOutcome, RunReport, SkillContent, SubtaskReport, pose,
+    GoalRelation, ObjectProperties, Phase, RunOutcome, RunReport, SkillContent, SubtaskReport, pose,
 };
 use fmimic_shared::reasoner::Reasoner;
 use fmimic_shared::text::TextEmbedder;
@@ -29,6 +29,7 @@ use super::execute::{
 use super::failure_correction::{Failure, Recovery, back_off, correct};
 use super::feasibility::{Carried, Feasibility, FeasibilityParams, feasibility_approaching, rank};
 use super::gather_check::{gather_check, half_width_across, stroke_lane};
+use super::goal_check::{GoalCheckParams, goal_check};
 use super::grasp_candidates::{GraspPad, grasp_candidates};
 use super::high_level_plan::high_level_plan;
 use super::pose_filter::{PoseFilterParams, filtered};
@@ -66,6 +67,8 @@ pub struct ExecutorParams {
     pub pose_filter: PoseFilterParams,
     /// The search where a high-precision skill's motion is blocked (`contact_search.rs`).
     pub contact_search: ContactSearchParams,
+    /// End-state checks after each subtask (`goal_check.rs`).
+    pub goal_check: GoalCheckParams,
 }
 
 impl Default for ExecutorParams {
@@ -90,6 +93,7 @@ impl Default for ExecutorParams {
             monitor: MonitorParams::default(),
             pose_filter: PoseFilterParams::default(),
             contact_search: ContactSearchParams::default(),
+            goal_check: GoalCheckParams::default(),
         }
     }
 }
@@ -319,7 +323,15 @@ pub fn run_task(
         turns: BTreeMap::new(),
     };
     let outcome = match run.run() {
-        Ok(()) => RunOutcome::Success,
+        // A subtask reported failed whose run went on (a sweep's stroke its corrections left
+        // short) fails the run: the report says what the robot saw, never more.
+        Ok(()) => match run.reports.iter().find_map(|r| match &r.outcome {
+            RunOutcome::Failure { reason } => Some(format!("{}: {reason}", r.subtask_text)),
+            RunOutcome::Success => None,
+        }) {
+            Some(reason) => RunOutcome::Failure { reason },
+            None => RunOutcome::Success,
+        },
         Err(e) if is_input_error(&e) => return Err(e),
         Err(e) => {
             run.log.put(
@@ -343,6 +355,7 @@ pub fn run_task(
         subtasks: run.reports,
         step_timings_s: timings.take(),
         log: Some(hash),
+        sim_success: None,
     };
     Ok(RunResult { report, log_mcap })
 }
@@ -463,6 +476,63 @@ impl Run<'_> {
         }
         apply_to_observation(&mut last, &self.variants);
         Ok((last, offset.into()))
+    }
+
+    /// The end-state check of a subtask that ran (`goal_check.rs`): a fresh observation
+    /// against the skill's goal; a miss is a failure whose object no longer follows the plan
+    /// (failure correction grasps it again from where it is).
+    fn check_goal(
+        &mut self,
+        subtask: &str,
+        (skill_id, content): &(String, SkillContent),
+        properties: &BTreeMap<String, ObjectProperties>,
+        master_at_grasp: Option<&SceneObject>,
+    ) -> Result<Option<Failure>, ExecutorError> {
+        if content.goal.is_none() || !self.params.goal_check.enabled {
+            return Ok(None);
+        }
+        let _t = timed(self.timings, "goal_check");
+        let after = self.observe(subtask)?;
+        let mut scene = scene_from_observation(&after, properties)?;
+        for o in &mut scene {
+            if let Some(t) = self.turns.get(&o.name) {
+                o.symmetry_turn_rad = *t;
+            }
+        }
+        let Some(check) = goal_check(
+            skill_id,
+            content,
+            &scene,
+            master_at_grasp,
+            &self.params.goal_check,
+        )?
+        else {
+            return Ok(None);
+        };
+        self.log.put(
+            Topic::Events,
+            &serde_json::json!({ "subtask": subtask, "goal_check": &check }),
+        );
+        if check.reached {
+            return Ok(None);
+        }
+        let object = match check.relation {
+            GoalRelation::HeldDisplacement => &content.master.name,
+            _ => &content.slave.name,
+        };
+        // Still in the fingers: the subtask runs again shifted by the error; let go (or never
+        // held): it is grasped again from where it is.
+        let holding = holding(&after, &self.params.monitor);
+        Ok(Some(Failure {
+            subtask: subtask.to_owned(),
+            phase: content.phase,
+            what: check.describe(content),
+            expected_world_from_object: check.expected_world_from_object,
+            observed_world_from_object: observed_pose(&after, object)?,
+            world_from_gripper: after.gripper.world_from_gripper,
+            holding,
+            object_follows: holding && !content.release_after,
+        }))
     }
 
     fn run(&mut self) -> Result<(), ExecutorError> {
@@ -788,6 +858,17 @@ impl Run<'_> {
                 };
                 (pick, steps)
             };
+            // A held master's pose at its grasp: the reference of a displacement goal.
+            let master_at_grasp = held
+                .as_ref()
+                .filter(|h| h.object == content.master.name)
+                .and_then(|h| {
+                    let o = scene.iter().find(|o| o.name == h.object)?;
+                    Some(SceneObject {
+                        world_from_object: h.world_from_object_at_grasp,
+                        ..o.clone()
+                    })
+                });
             // Execute and monitor.
             let failure = {
                 let _t = timed(self.timings, "execute");
@@ -992,6 +1073,13 @@ impl Run<'_> {
                         }
                     }
                 }
+            };
+            let failure = match failure {
+                Some(f) => Some(f),
+                None if content.gathered.is_empty() => {
+                    self.check_goal(subtask, &current, properties, master_at_grasp.as_ref())?
+                }
+                None => None,
             };
             let Some(failure) = failure else {
                 self.reports.truncate(i);

@@ -4,6 +4,7 @@
 //! `nalgebra::Isometry3<f64>`, readable in JSON and packed little-endian bytes in CBOR.
 
 mod constraints;
+pub mod goal;
 mod grounded;
 mod hash;
 mod keypoints;
@@ -18,6 +19,7 @@ mod skill;
 mod symmetry;
 
 pub use constraints::{GraspRegion, ProgramLanguage, SemanticConstraint, SkillProgram};
+pub use goal::{GoalMiss, GoalRelation, GoalTolerance, SubtaskGoal};
 pub use grounded::{EntityTrack, GroundedDemo};
 pub use hash::ContentHash;
 pub use keypoints::{Interaction, KeypointFrame, TimedPose, Waypoint};

@@ -41,6 +41,10 @@ pub struct RunReport {
     pub step_timings_s: BTreeMap<String, f64>,
     /// The MCAP log of the run, when one was written.
     pub log: Option<ContentHash>,
+    /// The simulated scene's own success predicate, asked after the run (evaluation ground
+    /// truth beside the robot's own `outcome`, never in place of it); none on a real robot.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sim_success: Option<bool>,
 }
 
 impl Validate for RunOutcome {

@@ -6,7 +6,7 @@ use serde::{Deserialize, Serialize};
 
 use super::{
     ContentHash, GraspRegion, KeypointFrame, ObjectProperties, Phase, SemanticConstraint,
-    SkillProgram, Symmetry, Waypoint,
+    SkillProgram, SubtaskGoal, Symmetry, Waypoint,
 };
 use crate::validate::{self as v, Validate, ValidationError};
 
@@ -76,6 +76,10 @@ pub struct SkillContent {
     /// O_m's bounding box and corrects the stroke towards one left short (docs/EXECUTOR.md).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub gathered: Vec<String>,
+    /// The end state the demos reached at t_e, which the executor checks after the subtask
+    /// (`goal.rs`, docs/EXECUTOR.md "End-state checks"); none in skills learned before it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub goal: Option<SubtaskGoal>,
 }
 
 /// Outcome of a simulation validation job attached to a skill version.
@@ -161,6 +165,9 @@ impl Validate for SkillContent {
         v::items("symmetries", self.symmetries.len(), 1024)?;
         for name in self.symmetries.keys() {
             v::name(&format!("symmetries[{name:?}]"), name)?;
+        }
+        if let Some(g) = &self.goal {
+            g.validate().map_err(|e| v::prefix("goal", e))?;
         }
         Ok(())
     }

@@ -154,6 +154,7 @@ fn skill() -> Skill {
         symmetries: Default::default(),
         mating_turns: BTreeMap::new(),
         gathered: Vec::new(),
+        goal: None,
     };
     let mut s = Skill::new_candidate("pour_cup_to_bowl".into(), 2, 1_700_000_000_000, content);
     s.validation = Some(ValidationSummary {
@@ -236,6 +237,7 @@ pub fn all() -> Vec<AnyMessage> {
                 ("execute".to_owned(), 11.0),
             ]),
             log: Some(hash.clone()),
+            sim_success: None,
         }),
         AnyMessage::RetrievalRequest(RetrievalRequest {
             schema_version: SCHEMA_VERSION,
