@@ -146,8 +146,12 @@ fn learn_and_validate(
     ));
     let validation = ValidationOptions {
         episodes: options.validation_episodes,
-        noise_mm: options.noise_mm,
-        noise_deg: options.noise_deg,
+        perception: crate::run_local::Perception {
+            noise_mm: options.noise_mm,
+            noise_deg: options.noise_deg,
+            bias_mm: 0.0,
+            bias_deg: 0.0,
+        },
         ..ValidationOptions::default()
     };
     let t2 = Instant::now();
@@ -246,8 +250,12 @@ pub fn run(
     ));
     let fleet = LocalFleet::start(&LocalFleetOptions {
         robot: "sim-1".into(),
-        noise_mm: options.noise_mm,
-        noise_deg: options.noise_deg,
+        perception: crate::run_local::Perception {
+            noise_mm: options.noise_mm,
+            noise_deg: options.noise_deg,
+            bias_mm: 0.0,
+            bias_deg: 0.0,
+        },
         dir: fleet_dir,
     })?;
     let mut rows = Vec::with_capacity(options.tasks.len());

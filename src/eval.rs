@@ -263,8 +263,12 @@ pub fn run(options: &EvalOptions, progress: &mut dyn FnMut(&str)) -> Result<Eval
     progress("starting the cloud, an edge agent and a sim robot in this process");
     let fleet = LocalFleet::start(&LocalFleetOptions {
         robot: "eval".into(),
-        noise_mm: options.noise_mm,
-        noise_deg: options.noise_deg,
+        perception: crate::run_local::Perception {
+            noise_mm: options.noise_mm,
+            noise_deg: options.noise_deg,
+            bias_mm: 0.0,
+            bias_deg: 0.0,
+        },
         dir: fleet_dir,
     })?;
     let mut tasks = BTreeMap::new();

@@ -23,16 +23,15 @@ use serde::Serialize;
 use zenoh::Wait;
 
 use crate::fleet_cli::request_run;
-use crate::run_local::stdio_sim_robot;
+use crate::run_local::{Perception, stdio_sim_robot};
 
 /// Settings of a [`LocalFleet`].
 #[derive(Debug, Clone)]
 pub struct LocalFleetOptions {
     /// The edge's robot name.
     pub robot: String,
-    /// Perception noise of the simulated robot's object poses.
-    pub noise_mm: f64,
-    pub noise_deg: f64,
+    /// Perception noise and per-episode bias of the simulated robot's object poses.
+    pub perception: Perception,
     /// The bank file, the edge's cache and its run logs live here.
     pub dir: PathBuf,
 }
@@ -107,7 +106,7 @@ impl LocalFleet {
         let cloud = CloudService::start(peer_session(Some(cloud_port), &[])?, bank, cloud_options)
             .context("starting the cloud service")?;
 
-        let robot = stdio_sim_robot(&options.robot, options.noise_mm, options.noise_deg)?;
+        let robot = stdio_sim_robot(&options.robot, options.perception)?;
         let runner = ExecutorRunner::new(
             ExecutorParams::default(),
             Box::new(OfflineReasoner::default()),

@@ -210,11 +210,8 @@ struct SkillRunArgs {
     variant: String,
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// Perception noise of the sim bridge (σ, mm and degrees).
-    #[arg(long, default_value_t = 5.0)]
-    noise_mm: f64,
-    #[arg(long, default_value_t = 2.0)]
-    noise_deg: f64,
+    #[command(flatten)]
+    perception: fmimic::run_local::Perception,
     /// Write the run's MCAP log here.
     #[arg(long)]
     log: Option<PathBuf>,
@@ -462,8 +459,7 @@ fn run(cli: Cli) -> Result<ExitCode> {
                 },
                 seed: a.seed,
                 instruction: a.instruction,
-                noise_mm: a.noise_mm,
-                noise_deg: a.noise_deg,
+                perception: a.perception,
                 log: a.log,
             };
             let _ = a.bridge;

@@ -15,7 +15,7 @@ use fmimic_edge::executor::{InMemorySkills, SkillRecord};
 use fmimic_edge::robot::{Robot, Variant};
 use fmimic_shared::model::{RunOutcome, SkillStatus, ValidationSummary};
 
-use crate::run_local::{LocalRun, LocalRunResult, run_on, stdio_sim_robot};
+use crate::run_local::{LocalRun, LocalRunResult, Perception, run_on, stdio_sim_robot};
 
 /// The backend name recorded in each [`ValidationSummary`].
 pub const CPU_BACKEND: &str = "mujoco-cpu (edge executor over the sim bridge)";
@@ -25,8 +25,8 @@ pub struct ValidationOptions {
     pub episodes: u32,
     /// Seeds `first_seed`, `first_seed + 1`, …: keep them apart from demo and eval seeds.
     pub first_seed: u64,
-    pub noise_mm: f64,
-    pub noise_deg: f64,
+    /// Perception noise and per-episode bias of the sim bridge.
+    pub perception: Perception,
     /// The success rate a version needs to be published.
     pub publish_threshold: f64,
 }
@@ -36,8 +36,7 @@ impl Default for ValidationOptions {
         Self {
             episodes: 5,
             first_seed: 500,
-            noise_mm: 5.0,
-            noise_deg: 2.0,
+            perception: Perception::default(),
             publish_threshold: 0.6,
         }
     }
@@ -60,6 +59,8 @@ pub struct ValidationResult {
     /// The versions validated, in the order given.
     pub skills: Vec<(String, u32)>,
     pub published: bool,
+    /// The sim bridge's perception noise and bias the episodes ran with.
+    pub perception: Perception,
 }
 
 /// Why a finished run does not count as a success, if it does not.
@@ -82,7 +83,7 @@ pub fn rollouts(
     options: &ValidationOptions,
     progress: &mut dyn FnMut(&str),
 ) -> Result<Vec<ValidationEpisode>> {
-    let mut robot = stdio_sim_robot("validator", options.noise_mm, options.noise_deg)?;
+    let mut robot = stdio_sim_robot("validator", options.perception)?;
     let mut episodes = Vec::with_capacity(options.episodes as usize);
     for k in 0..u64::from(options.episodes) {
         let seed = options.first_seed + k;
@@ -92,8 +93,7 @@ pub fn rollouts(
             variant: Variant::Seen,
             seed,
             instruction: instruction.to_owned(),
-            noise_mm: options.noise_mm,
-            noise_deg: options.noise_deg,
+            perception: options.perception,
             log: None,
         };
         let episode = match run_on(&mut robot, source, &run, None) {
@@ -104,7 +104,7 @@ pub fn rollouts(
             },
             Err(e) => {
                 if robot.query_success().is_err() {
-                    robot = stdio_sim_robot("validator", options.noise_mm, options.noise_deg)?;
+                    robot = stdio_sim_robot("validator", options.perception)?;
                 }
                 ValidationEpisode {
                     seed,
@@ -154,6 +154,7 @@ pub fn validation_source(bank: &Bank, versions: &[(String, u32)]) -> Result<InMe
 }
 
 fn check_options(options: &ValidationOptions) -> Result<()> {
+    options.perception.check()?;
     if options.episodes == 0 {
         bail!("--episodes: at least 1");
     }
@@ -238,6 +239,7 @@ pub fn validate_versions(
         episodes,
         skills: versions.to_vec(),
         published,
+        perception: options.perception,
     })
 }
 
@@ -258,10 +260,8 @@ pub struct ValidateArgs {
     /// First validation seed.
     #[arg(long, default_value_t = ValidationOptions::default().first_seed)]
     pub seed: u64,
-    #[arg(long, default_value_t = ValidationOptions::default().noise_mm)]
-    pub noise_mm: f64,
-    #[arg(long, default_value_t = ValidationOptions::default().noise_deg)]
-    pub noise_deg: f64,
+    #[command(flatten)]
+    pub perception: Perception,
     /// Success rate needed to publish.
     #[arg(long, default_value_t = ValidationOptions::default().publish_threshold)]
     pub threshold: f64,
@@ -295,8 +295,7 @@ pub fn cli(data_dir: &Path, args: ValidateArgs) -> Result<()> {
     let options = ValidationOptions {
         episodes: args.episodes,
         first_seed: args.seed,
-        noise_mm: args.noise_mm,
-        noise_deg: args.noise_deg,
+        perception: args.perception,
         publish_threshold: args.threshold,
     };
     let result = validate_versions(
@@ -311,11 +310,12 @@ pub fn cli(data_dir: &Path, args: ValidateArgs) -> Result<()> {
         println!("{}", serde_json::to_string_pretty(&result)?);
     } else {
         println!(
-            "{}: {}/{} episodes succeeded ({}), {}",
+            "{}: {}/{} episodes succeeded ({}; {}), {}",
             result.sim_task,
             result.summary.successes,
             result.summary.episodes,
             result.summary.backend,
+            result.perception,
             if result.published {
                 "published"
             } else {

@@ -1,16 +1,25 @@
 //! The edge executor on the real simulator (bridge on stdio, no Zenoh): a skill learned from one
 //! recorded demo runs on fresh seeds and the task's own success predicate holds; a grasp that
-//! misses triggers a correction; a NaN perceived pose is an error value.
+//! misses triggers a correction; a NaN perceived pose is an error value; the bridge's
+//! per-episode perception bias is the size asked for.
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use std::collections::BTreeMap;
 
-use fmimic::run_local::{LocalRun, load_skills, run_on, stdio_sim_robot};
+use fmimic::run_local::{LocalRun, Perception, load_skills, run_on, stdio_sim_robot};
 use fmimic_cloud::reasoner::OfflineReasoner;
 use fmimic_edge::executor::{ExecutorError, ExecutorParams, InMemorySkills, RunInputs, run_task};
 use fmimic_edge::robot::{Motion, ObjectBox, Observation, Robot, RobotError, Variant};
 use nalgebra::{Isometry3, Vector3};
+
+/// Perception without noise or bias: the sim's poses as they are.
+const EXACT: Perception = Perception {
+    noise_mm: 0.0,
+    noise_deg: 0.0,
+    bias_mm: 0.0,
+    bias_deg: 0.0,
+};
 
 fn learned(task: &str) -> InMemorySkills {
     // Tests run in parallel and two may learn the same task: one folder each.
@@ -51,7 +60,7 @@ fn learned(task: &str) -> InMemorySkills {
 
 fn run_seeds(task: &str, instruction: &str, seeds: std::ops::Range<u64>) -> Vec<bool> {
     let source = learned(task);
-    let mut robot = stdio_sim_robot("exec-test", 5.0, 2.0).unwrap();
+    let mut robot = stdio_sim_robot("exec-test", Perception::default()).unwrap();
     seeds
         .map(|seed| {
             let run = LocalRun {
@@ -60,8 +69,7 @@ fn run_seeds(task: &str, instruction: &str, seeds: std::ops::Range<u64>) -> Vec<
                 variant: Variant::Seen,
                 seed,
                 instruction: instruction.into(),
-                noise_mm: 5.0,
-                noise_deg: 2.0,
+                perception: Perception::default(),
                 log: None,
             };
             let r = run_on(&mut robot, &source, &run, None).unwrap();
@@ -162,7 +170,7 @@ impl<R: Robot> Robot for FirstGraspMisses<R> {
 fn a_missed_grasp_is_corrected_by_grasping_again() {
     let source = learned("pick_up_cup");
     let mut robot = FirstGraspMisses {
-        inner: stdio_sim_robot("exec-miss", 0.0, 0.0).unwrap(),
+        inner: stdio_sim_robot("exec-miss", EXACT).unwrap(),
         closes: 0,
     };
     let run = LocalRun {
@@ -171,8 +179,7 @@ fn a_missed_grasp_is_corrected_by_grasping_again() {
         variant: Variant::Seen,
         seed: 1001,
         instruction: "pick up the cup".into(),
-        noise_mm: 0.0,
-        noise_deg: 0.0,
+        perception: EXACT,
         log: None,
     };
     let r = run_on(&mut robot, &source, &run, None).unwrap();
@@ -221,7 +228,7 @@ impl<R: Robot> Robot for NanPerception<R> {
 #[test]
 fn a_nan_perceived_pose_is_a_clear_error() {
     let source = learned("press_button");
-    let mut robot = NanPerception(stdio_sim_robot("exec-nan", 0.0, 0.0).unwrap());
+    let mut robot = NanPerception(stdio_sim_robot("exec-nan", EXACT).unwrap());
     robot.reset("press_button", Variant::Seen, 5).unwrap();
     let reasoner = OfflineReasoner::default();
     let inputs = RunInputs {
@@ -236,4 +243,38 @@ fn a_nan_perceived_pose_is_a_clear_error() {
         Err(ExecutorError::BadPerceivedPose { name, .. }) => assert!(!name.is_empty()),
         other => panic!("expected BadPerceivedPose, got {other:?}"),
     }
+}
+
+#[test]
+fn the_bridge_biases_every_object_by_the_size_asked_for() {
+    let biased = Perception {
+        bias_mm: 20.0,
+        bias_deg: 6.0,
+        ..EXACT
+    };
+    let mut exact = stdio_sim_robot("exec-exact", EXACT).unwrap();
+    let mut robot = stdio_sim_robot("exec-bias", biased).unwrap();
+    let truth = exact.reset("stack_block", Variant::Seen, 3).unwrap();
+    let first = robot.reset("stack_block", Variant::Seen, 3).unwrap();
+    let again = robot.observe().unwrap();
+    assert!(truth.objects.len() >= 2, "{:?}", truth.objects);
+    for seen in [&first, &again] {
+        assert_eq!(seen.objects.len(), truth.objects.len());
+        for (t, o) in truth.objects.iter().zip(&seen.objects) {
+            assert_eq!(t.name, o.name);
+            let (t, o) = (&t.world_from_object, &o.world_from_object);
+            let offset = (o.translation.vector - t.translation.vector).norm();
+            assert!((offset - 0.020).abs() < 1e-9, "{offset} m");
+            let angle = o.rotation.angle_to(&t.rotation);
+            assert!((angle - 6f64.to_radians()).abs() < 1e-6, "{angle} rad");
+        }
+    }
+    // Drawn once for the episode: without noise every reply carries the same error.
+    assert_eq!(first.objects, again.objects);
+    let bad = Perception {
+        bias_mm: -1.0,
+        ..EXACT
+    };
+    let e = stdio_sim_robot("exec-bad", bad).unwrap_err().to_string();
+    assert!(e.starts_with("--bias-mm -1"), "{e}");
 }

@@ -2,7 +2,8 @@
 
 - ``command`` (queryable): a `RobotRequest` (see docs/PROTOCOL.md) → a `RobotReply` echoing
   its ``request_id``. Commands: reset(task, variant, seed); observe (object poses with
-  perception noise, default σ = 5 mm / 2°; gripper state; forces); move_to a pose within speed
+  perception noise, default σ = 5 mm / 2°, and an optional per-episode bias; gripper state;
+  forces); move_to a pose within speed
   limits; move_until_contact with a force threshold; set_gripper; query_success; object_boxes
   (each object's bounding box in its body frame, from its geoms: the sim's stand-in for a box
   fitted to the object's segmented point cloud).
@@ -22,6 +23,14 @@ the bridge. A frame longer than the protocol's largest message is answered with 
 the connection closed (the stream cannot be resynchronised).
 
     python -m fmimic_sim.bridge --robot r1 --stdio
+
+Perception: every reply's object poses carry fresh zero-mean noise (``--noise-mm``,
+``--noise-deg``: σ per axis of the translation and of the rotation vector) and, with
+``--bias-mm B --bias-deg D``, one error per object per episode that does not average away:
+drawn at reset from the episode seed, a translation of length exactly B along a uniformly
+random direction and a rotation of exactly D about a uniformly random axis. Both are in the
+world frame, and both rotations turn the object about its own origin: perceived position =
+true + bias + noise, perceived rotation = R(noise) · R(bias) · R(true).
 """
 
 from __future__ import annotations
@@ -54,6 +63,9 @@ REACHED_M = 0.005
 REACHED_RAD = math.radians(3.0)
 # Longest single motion the bridge simulates, seconds of sim time.
 MAX_MOTION_S = 30.0
+# Largest perception noise σ and bias the flags take: beyond them no object is where it is seen.
+PERCEPTION_MAX_MM = 100.0
+PERCEPTION_MAX_DEG = 90.0
 
 
 class RequestError(Exception):
@@ -64,12 +76,21 @@ class RequestError(Exception):
         self.code = code
 
 
+# Seeds of the per-reply noise and of the per-episode bias, each with the episode seed: separate
+# streams, so the noise draws are the same whether or not a bias is on.
+NOISE_STREAM = 0x0B5E
+BIAS_STREAM = 0xB1A5
+
+
 @dataclass
 class BridgeConfig:
     robot: str
     prefix: str = p.DEFAULT_PREFIX
     noise_translation_m: float = 0.005
     noise_rotation_rad: float = math.radians(2.0)
+    # One error per object per episode, of exactly this size (see the module's docstring).
+    bias_translation_m: float = 0.0
+    bias_rotation_rad: float = 0.0
 
 
 def quat_xyzw(R: np.ndarray) -> np.ndarray:
@@ -111,6 +132,27 @@ def slerp_rot(Ra: np.ndarray, Rb: np.ndarray, s: float) -> np.ndarray:
     R = np.empty(9)
     mujoco.mju_quat2Mat(R, q / np.linalg.norm(q))
     return R.reshape(3, 3)
+
+
+def unit_vector(rng: np.random.Generator) -> np.ndarray:
+    """A direction uniformly distributed on the unit sphere (an isotropic normal, normalised)."""
+    while True:
+        v = rng.normal(0.0, 1.0, 3)
+        n = float(np.linalg.norm(v))
+        if n > 1e-12:
+            return v / n
+
+
+def draw_bias(config: BridgeConfig, seed: int, objects: list[str]) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Each object's bias for the episode of `seed`: (world translation, world rotation about
+    the object's origin), of length exactly `bias_translation_m` and angle exactly
+    `bias_rotation_rad`. Drawn in the order of `objects`, from the bias stream alone."""
+    rng = np.random.default_rng([seed, BIAS_STREAM])
+    bias = {}
+    for name in objects:
+        direction, axis = unit_vector(rng), unit_vector(rng)
+        bias[name] = (config.bias_translation_m * direction, rot_exp(config.bias_rotation_rad * axis))
+    return bias
 
 
 # Points on a cylinder's cap circles: their bounds are within 0.2 % of its radius of the exact ones.
@@ -245,12 +287,14 @@ def object_model(model, name: str) -> dict:
 
 
 class RobotSim:
-    """One simulated robot: the episode, its perception noise, and the command handlers."""
+    """One simulated robot: the episode, its perception noise and bias, and the command handlers."""
 
     def __init__(self, config: BridgeConfig):
         self.config = config
         self.ep: Episode | None = None
         self.noise_rng = np.random.default_rng(0)
+        # Per object of the episode: (world translation, world rotation) added to its pose.
+        self.bias: dict[str, tuple[np.ndarray, np.ndarray]] = {}
         self.boxes: list[dict] = []
 
     # --- commands -------------------------------------------------------------------------
@@ -274,7 +318,8 @@ class RobotSim:
         except SimError as e:
             code = "unknown_task" if "unknown task" in str(e) else "bad_request"
             raise RequestError(code, str(e)) from None
-        self.noise_rng = np.random.default_rng([seed, 0x0B5E])
+        self.noise_rng = np.random.default_rng([seed, NOISE_STREAM])
+        self.bias = draw_bias(self.config, seed, list(self.ep.objects))
         self.boxes = []
         for name in self.ep.objects:
             size, centre = object_box(self.ep.model, name)
@@ -287,7 +332,7 @@ class RobotSim:
         return {"observation": self.observation()}
 
     def cmd_object_boxes(self, _f: dict) -> dict:
-        # Boxes are fixed per object; in the body frame, so perception noise lies in the pose.
+        # Boxes are fixed per object; in the body frame, so perception noise and bias lie in the pose.
         self.episode()
         return {"object_boxes": {"objects": self.boxes}}
 
@@ -400,6 +445,11 @@ class RobotSim:
         objects = []
         for name in ep.objects:
             pos, R = ep.body_pose(name)
+            # Skipped at zero so that an unbiased reply is bit for bit what it was without bias.
+            if cfg.bias_translation_m > 0.0:
+                pos = pos + self.bias[name][0]
+            if cfg.bias_rotation_rad > 0.0:
+                R = self.bias[name][1] @ R
             pos = pos + self.noise_rng.normal(0.0, cfg.noise_translation_m, 3)
             R = rot_exp(self.noise_rng.normal(0.0, cfg.noise_rotation_rad, 3)) @ R
             objects.append({"name": name, "world_from_object": p.pack_pose(pos, quat_xyzw(R))})
@@ -550,8 +600,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--connect", action="append", default=[], help="Zenoh endpoint to connect to (repeatable)")
     ap.add_argument("--mode", default="peer", choices=["peer", "client"])
     ap.add_argument("--multicast-scouting", action="store_true")
-    ap.add_argument("--noise-mm", type=float, default=5.0, help="σ of perceived object positions")
-    ap.add_argument("--noise-deg", type=float, default=2.0, help="σ of perceived object rotations")
+    ap.add_argument("--noise-mm", type=float, default=5.0, help="σ of perceived object positions, every reply")
+    ap.add_argument("--noise-deg", type=float, default=2.0, help="σ of perceived object rotations, every reply")
+    ap.add_argument("--bias-mm", type=float, default=0.0,
+                    help="length of each object's position error, drawn once per episode")
+    ap.add_argument("--bias-deg", type=float, default=0.0,
+                    help="angle of each object's rotation error, drawn once per episode")
     ap.add_argument("--stdio", action="store_true",
                     help="serve length-prefixed CBOR frames on stdin/stdout instead of Zenoh")
     args = ap.parse_args(argv)
@@ -560,11 +614,17 @@ def main(argv: list[str] | None = None) -> int:
         p.Keys(args.prefix)
     except p.ProtocolError as e:
         ap.error(str(e))
-    if not (0 <= args.noise_mm <= 100 and 0 <= args.noise_deg <= 90):
-        ap.error("--noise-mm must be in [0, 100] and --noise-deg in [0, 90]")
+    for flag, value, hi in (("--noise-mm", args.noise_mm, PERCEPTION_MAX_MM),
+                            ("--noise-deg", args.noise_deg, PERCEPTION_MAX_DEG),
+                            ("--bias-mm", args.bias_mm, PERCEPTION_MAX_MM),
+                            ("--bias-deg", args.bias_deg, PERCEPTION_MAX_DEG)):
+        if not (math.isfinite(value) and 0 <= value <= hi):
+            ap.error(f"{flag} {value}: expected a number in [0, {hi:g}]")
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s",
                         stream=sys.stderr)
-    config = BridgeConfig(args.robot, args.prefix, args.noise_mm / 1000.0, math.radians(args.noise_deg))
+    config = BridgeConfig(args.robot, args.prefix,
+                          noise_translation_m=args.noise_mm / 1000.0, noise_rotation_rad=math.radians(args.noise_deg),
+                          bias_translation_m=args.bias_mm / 1000.0, bias_rotation_rad=math.radians(args.bias_deg))
     if args.stdio:
         serve_stdio(config)
         return 0

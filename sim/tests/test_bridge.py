@@ -10,12 +10,13 @@ import tempfile
 import time
 
 import cbor2
+import mujoco
 import numpy as np
 import pytest
 import zenoh
 
 from fmimic_sim import protocol as p
-from fmimic_sim.bridge import BridgeConfig, RobotSim, handle_bytes, zenoh_config
+from fmimic_sim.bridge import BridgeConfig, RobotSim, handle_bytes, quat_xyzw, rot_exp, rot_of_xyzw, zenoh_config
 
 TIMEOUT_S = 20.0
 
@@ -330,3 +331,204 @@ def test_a_bridge_without_object_boxes_refuses_it_as_a_bad_request():
     sim = RobotSim(BridgeConfig("r_old"))
     name, fields = _reply(handle_bytes(sim, _request(1, "describe_the_universe")))
     assert name == "error" and fields["code"] == "bad_request"
+
+
+# --- per-episode perception bias --------------------------------------------------------------
+
+BIAS_M, BIAS_RAD = 0.02, math.radians(6.0)
+SIGMA_M, SIGMA_RAD = 0.005, math.radians(2.0)  # the bridge's default noise
+# A 3-vector of independent N(0, s²/n) components exceeds 5 s/√n with probability ~1e-5.
+K_SIGMA = 5.0
+
+
+def _sim(noise: bool, bias: bool, robot: str = "r_bias") -> RobotSim:
+    return RobotSim(BridgeConfig(robot, noise_translation_m=SIGMA_M if noise else 0.0,
+                                 noise_rotation_rad=SIGMA_RAD if noise else 0.0,
+                                 bias_translation_m=BIAS_M if bias else 0.0,
+                                 bias_rotation_rad=BIAS_RAD if bias else 0.0))
+
+
+def _reset_bytes(sim: RobotSim, task: str, seed: int, rid: int = 1) -> bytes:
+    return handle_bytes(sim, _request(rid, {"reset": {"task": task, "variant": "seen", "seed": seed}}))
+
+
+def _observation(reply: bytes) -> dict:
+    name, fields = _reply(reply)
+    assert name in ("observation", "motion"), fields
+    return fields if name == "observation" else fields["observation"]
+
+
+def _rot_log(R: np.ndarray) -> np.ndarray:
+    """The rotation vector of `R` (angle in [0, π] times its axis)."""
+    q = np.empty(4)
+    mujoco.mju_mat2Quat(q, np.ascontiguousarray(R, dtype=float).ravel())
+    if q[0] < 0:
+        q = -q
+    s = np.linalg.norm(q[1:])
+    return np.zeros(3) if s < 1e-15 else 2.0 * math.atan2(s, q[0]) * q[1:] / s
+
+
+def _errors(sim: RobotSim, obs: dict) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Per object, the perceived pose's error against the sim's true one, in the world frame:
+    (perceived − true position, perceived rotation · true rotationᵀ)."""
+    out = {}
+    for o in obs["objects"]:
+        t, q = p.unpack_pose(o["world_from_object"])
+        true_t, true_R = sim.ep.body_pose(o["name"])
+        out[o["name"]] = (t - true_t, rot_of_xyzw(q) @ true_R.T)
+    return out
+
+
+def test_bias_is_exactly_its_size_and_the_same_in_every_reply_of_an_episode():
+    sim = _sim(noise=False, bias=True)
+    goal = p.pack_pose([0.05, -0.05, 0.25], [1.0, 0.0, 0.0, 0.0])
+    requests = [lambda: _reset_bytes(sim, "stack_block", 2), lambda: handle_bytes(sim, _request(2, "observe")),
+                lambda: handle_bytes(sim, _request(3, {"move_to": {"world_from_gripper": goal,
+                                                                   "max_linear_speed_m_s": 0.3,
+                                                                   "max_angular_speed_rad_s": 2.0}}))]
+    first = None
+    for request in requests:
+        # Against the truth as the reply was made: a motion may nudge the objects.
+        errors = _errors(sim, _observation(request()))
+        assert len(errors) >= 2, errors
+        for name, (dt, dR) in errors.items():
+            assert abs(np.linalg.norm(dt) - BIAS_M) < 1e-12, (name, dt)
+            assert abs(np.linalg.norm(_rot_log(dR)) - BIAS_RAD) < 1e-9, (name, dR)
+        if first is None:
+            first = errors
+        for name, (dt, dR) in errors.items():
+            assert np.allclose(dt, first[name][0], atol=1e-12) and np.allclose(dR, first[name][1], atol=1e-12), name
+    # One draw per object: no two objects share a direction or an axis.
+    names = sorted(first)
+    for i, a in enumerate(names):
+        for b in names[i + 1:]:
+            assert np.dot(first[a][0], first[b][0]) / BIAS_M**2 < 0.99, (a, b)
+            assert np.dot(_rot_log(first[a][1]), _rot_log(first[b][1])) / BIAS_RAD**2 < 0.99, (a, b)
+    # The boxes are in each object's body frame: the bias lies in the poses, not in them.
+    plain = _sim(noise=False, bias=False)
+    _reset_bytes(plain, "stack_block", 2)
+    assert _object_boxes(sim, 4) == _object_boxes(plain, 4)
+
+
+def test_bias_does_not_average_away_over_noisy_replies():
+    n = 400
+    exact = _sim(noise=False, bias=True)
+    _reset_bytes(exact, "stack_block", 5)
+    bias = _errors(exact, exact.observation())
+    for with_bias in (False, True):
+        sim = _sim(noise=True, bias=with_bias)
+        _reset_bytes(sim, "stack_block", 5)
+        samples = [_errors(sim, _observation(handle_bytes(sim, _request(10 + i, "observe")))) for i in range(n)]
+        for name, (b_t, b_R) in bias.items():
+            dt = np.array([s[name][0] for s in samples])
+            dR = [s[name][1] for s in samples]
+            want_t, want_R = (b_t, b_R) if with_bias else (np.zeros(3), np.eye(3))
+            # The mean of n replies is within K σ/√n of the bias (of the truth without one), in
+            # each half of the episode as over all of it.
+            for part, tol in ((dt, K_SIGMA * SIGMA_M / math.sqrt(n)),
+                              (dt[: n // 2], K_SIGMA * SIGMA_M / math.sqrt(n // 2)),
+                              (dt[n // 2:], K_SIGMA * SIGMA_M / math.sqrt(n // 2))):
+                assert np.linalg.norm(part.mean(axis=0) - want_t) < tol, (name, with_bias, part.mean(axis=0), want_t)
+            if with_bias:
+                assert abs(np.linalg.norm(dt.mean(axis=0)) - BIAS_M) < K_SIGMA * SIGMA_M / math.sqrt(n), name
+            # Rotations: the noise is what is left after taking the bias off; its rotation
+            # vectors average to zero within K σ/√n, so the mean error rotation is the bias.
+            noise = np.array([_rot_log(R @ want_R.T) for R in dR])
+            assert np.linalg.norm(noise.mean(axis=0)) < K_SIGMA * SIGMA_RAD / math.sqrt(n), (name, with_bias)
+            u, _, vt = np.linalg.svd(np.mean(dR, axis=0))
+            mean_R = u @ np.diag([1.0, 1.0, np.linalg.det(u @ vt)]) @ vt
+            angle = np.linalg.norm(_rot_log(mean_R))
+            assert abs(angle - (BIAS_RAD if with_bias else 0.0)) < K_SIGMA * SIGMA_RAD / math.sqrt(n), (name, angle)
+
+
+def test_bias_differs_between_seeds_and_repeats_with_the_seed():
+    exact = _sim(noise=False, bias=True)
+    _reset_bytes(exact, "stack_block", 1)
+    one = _errors(exact, exact.observation())
+    _reset_bytes(exact, "stack_block", 2)
+    two = _errors(exact, exact.observation())
+    for name in one:
+        assert np.dot(one[name][0], two[name][0]) / BIAS_M**2 < 0.99, name
+        assert np.dot(_rot_log(one[name][1]), _rot_log(two[name][1])) / BIAS_RAD**2 < 0.99, name
+    # The same seed gives the same replies, noise and bias, in this bridge and in a new one.
+    sim, other = _sim(noise=True, bias=True), _sim(noise=True, bias=True)
+    first = [_reset_bytes(sim, "stack_block", 1)] + [handle_bytes(sim, _request(2 + i, "observe")) for i in range(3)]
+    _reset_bytes(sim, "stack_block", 2)
+    for s in (sim, other):
+        again = [_reset_bytes(s, "stack_block", 1)] + [handle_bytes(s, _request(2 + i, "observe")) for i in range(3)]
+        assert again == first
+
+
+def test_without_bias_replies_are_the_noise_stream_alone_and_bias_leaves_its_draws_alone():
+    seed = 7
+    plain, biased, exact = _sim(True, False), _sim(True, True), _sim(False, True)
+    replies = {id(s): [_reset_bytes(s, "stack_block", seed)] for s in (plain, biased, exact)}
+    for s in (plain, biased):
+        replies[id(s)] += [handle_bytes(s, _request(10 + i, "observe")) for i in range(5)]
+    bias = _errors(exact, _observation(replies[id(exact)][0]))
+    # The noise as the bridge has drawn it since before it had a bias: its own stream of the
+    # episode seed, per reply and object a translation then a rotation vector.
+    rng = np.random.default_rng([seed, 0x0B5E])
+    for reply_plain, reply_biased in zip(replies[id(plain)], replies[id(biased)], strict=True):
+        obs_plain = _observation(reply_plain)
+        for o in obs_plain["objects"]:
+            true_t, true_R = plain.ep.body_pose(o["name"])
+            want = p.pack_pose(true_t + rng.normal(0.0, SIGMA_M, 3),
+                               quat_xyzw(rot_exp(rng.normal(0.0, SIGMA_RAD, 3)) @ true_R))
+            assert o["world_from_object"] == want, o["name"]
+        # With the bias on, each reply is the same noise on the biased pose.
+        noise = _errors(plain, obs_plain)
+        for name, (dt, dR) in _errors(biased, _observation(reply_biased)).items():
+            assert np.allclose(dt, noise[name][0] + bias[name][0], atol=1e-12), name
+            assert np.allclose(dR, noise[name][1] @ bias[name][1], atol=1e-12), name
+
+
+def _stdio_replies(flags: list[str], payloads: list[bytes]) -> list[bytes]:
+    proc = subprocess.Popen([sys.executable, "-m", "fmimic_sim.bridge", "--robot", "r_flags", "--stdio", *flags],
+                            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
+                            env=_bridge_env())
+    try:
+        out = []
+        for payload in payloads:
+            proc.stdin.write(len(payload).to_bytes(4, "little") + payload)
+            proc.stdin.flush()
+            header = proc.stdout.read(4)
+            assert len(header) == 4, "bridge closed its stdout"
+            out.append(proc.stdout.read(int.from_bytes(header, "little")))
+        proc.stdin.close()
+        assert proc.wait(timeout=TIMEOUT_S) == 0
+        return out
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(timeout=TIMEOUT_S)
+
+
+def test_bias_flags_reach_the_bridge_and_zero_is_no_bias():
+    goal = p.pack_pose([0.05, -0.05, 0.25], [1.0, 0.0, 0.0, 0.0])
+    payloads = [_request(1, {"reset": {"task": "stack_block", "variant": "seen", "seed": 3}}), _request(2, "observe"),
+                _request(3, {"move_to": {"world_from_gripper": goal, "max_linear_speed_m_s": 0.3,
+                                         "max_angular_speed_rad_s": 2.0}})]
+    assert _stdio_replies(["--bias-mm", "0", "--bias-deg", "0"], payloads) == _stdio_replies([], payloads)
+    # 20 mm and 6° on noise-free replies: the bridge's in-process twin sees the same errors.
+    replies = _stdio_replies(["--noise-mm", "0", "--noise-deg", "0", "--bias-mm", "20", "--bias-deg", "6"],
+                             payloads[:2])
+    exact = _sim(noise=False, bias=True)
+    _reset_bytes(exact, "stack_block", 3)
+    for reply in replies:
+        for name, (dt, dR) in _errors(exact, _observation(reply)).items():
+            assert abs(np.linalg.norm(dt) - 0.02) < 1e-12, name
+            assert abs(np.linalg.norm(_rot_log(dR)) - math.radians(6.0)) < 1e-9, name
+
+
+@pytest.mark.parametrize("flag, value", [("--bias-mm", "-1"), ("--bias-mm", "nan"), ("--bias-mm", "1000"),
+                                         ("--bias-deg", "-0.5"), ("--bias-deg", "inf"), ("--bias-deg", "720"),
+                                         ("--noise-mm", "nan"), ("--noise-deg", "-1")])
+def test_bad_perception_flags_are_refused(flag, value):
+    for entry in (["fmimic_sim.bridge"], ["fmimic_sim", "serve"]):
+        done = subprocess.run([sys.executable, "-m", *entry, "--robot", "r_bad", "--stdio", flag, value],
+                              stdin=subprocess.DEVNULL, capture_output=True, env=_bridge_env(), text=True,
+                              timeout=TIMEOUT_S)
+        assert done.returncode == 2, done
+        assert f"{flag} {float(value)}" in done.stderr, done.stderr
+        assert "Traceback" not in done.stderr, done.stderr
