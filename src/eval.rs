@@ -441,8 +441,12 @@ pub fn run(options: &EvalOptions, progress: &mut dyn FnMut(&str)) -> Result<Eval
     progress("starting the cloud, an edge agent and a sim robot in this process");
     let fleet = LocalFleet::start(&LocalFleetOptions {
         robot: "eval".into(),
-        noise_mm: options.noise_mm,
-        noise_deg: options.noise_deg,
+        perception: crate::run_local::Perception {
+            noise_mm: options.noise_mm,
+            noise_deg: options.noise_deg,
+            bias_mm: options.bias_mm,
+            bias_deg: options.bias_deg,
+        },
         dir: fleet_dir,
     })?;
     let seeds = &options.demo_seeds[..max_demos];
@@ -685,16 +689,13 @@ pub fn options_from(data_dir: &Path, args: EvalArgs) -> Result<EvalOptions> {
     } else {
         args.tasks
     };
-    for (name, value, max) in [
-        ("--noise-mm", args.noise_mm, 100.0),
-        ("--noise-deg", args.noise_deg, 90.0),
-        ("--bias-mm", args.bias_mm, 100.0),
-        ("--bias-deg", args.bias_deg, 90.0),
-    ] {
-        if !(0.0..=max).contains(&value) {
-            bail!("{name} {value}: expected a value in [0, {max}]");
-        }
+    crate::run_local::Perception {
+        noise_mm: args.noise_mm,
+        noise_deg: args.noise_deg,
+        bias_mm: args.bias_mm,
+        bias_deg: args.bias_deg,
     }
+    .check()?;
     Ok(EvalOptions {
         tasks,
         demos: args.demos,
