@@ -101,7 +101,8 @@ impl Agreement {
 pub struct VariantResult {
     pub success: f64,
     pub agreement: Agreement,
-    /// Failure reasons of the episodes that did not succeed, counted (`failure_kind`).
+    /// Failure reasons of the episodes that did not succeed, and of those reported failed
+    /// that did, counted (`failure_kind`).
     pub failures: BTreeMap<String, u32>,
     pub episodes: Vec<RunRow>,
 }
@@ -345,6 +346,9 @@ fn run_variant(
         agreement.add(&row);
         if !row.success {
             *failures.entry(failure_kind(&row)).or_insert(0) += 1;
+        } else if !row.reported_success {
+            let kind = format!("task done, reported failed: {}", failure_kind(&row));
+            *failures.entry(kind).or_insert(0) += 1;
         }
         progress(&format!(
             "{task} {} ({n} demos) seed {seed}: {} (reported {})",

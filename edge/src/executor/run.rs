@@ -858,10 +858,12 @@ impl Run<'_> {
                 };
                 (pick, steps)
             };
-            // A held master's pose at its grasp: the reference of a displacement goal.
+            // A held master's pose at its grasp: the reference of a displacement goal. Only an
+            // enclosing grasp carries the object with the fingers; a closed-finger push (a
+            // button pressed) moves the gripper, not the part, as the demo's χ says.
             let master_at_grasp = held
                 .as_ref()
-                .filter(|h| h.object == content.master.name)
+                .filter(|h| h.object == content.master.name && h.encloses)
                 .and_then(|h| {
                     let o = scene.iter().find(|o| o.name == h.object)?;
                     Some(SceneObject {
