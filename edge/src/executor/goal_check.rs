@@ -20,6 +20,12 @@ use crate::adapter::{SceneObject, skill_frame};
 pub struct GoalCheckParams {
     /// Whether subtasks are checked against their goals at all.
     pub enabled: bool,
+    /// Whether a held motion's displacement goal is checked. Off: its goal comes from the
+    /// demo's χ, the gripper's motion, and a part on a joint stops at its limit while the
+    /// demonstrator's hand slides on along the handle (open_drawer: the drawer fully open,
+    /// 23 mm short of the hand's pull, failed the check and was pulled again). Checking it needs
+    /// the object's own track at t_e in the goal.
+    pub held_displacement: bool,
     /// `floor_m` / `floor_rad`: the error of a relation between two perceived objects that is
     /// not the subtask's: 3σ of the filtered per-reply noise of both (σ 5 mm / 2° over 48
     /// observations: about 3 mm / 1.2° for the pair) plus a steady bias of up to 2.5 mm /
@@ -32,6 +38,7 @@ impl Default for GoalCheckParams {
     fn default() -> Self {
         Self {
             enabled: true,
+            held_displacement: false,
             tolerance: GoalTolerance {
                 floor_m: 0.008,
                 floor_rad: 5f64.to_radians(),
@@ -75,6 +82,9 @@ impl GoalCheck {
     }
 }
 
+/// (world_from_reference, reference_from_object) of an observed relation.
+pub type ObservedRelation = (Isometry3<f64>, Isometry3<f64>);
+
 /// The relation `goal` is of in `scene`, with the objects in the skill's frames:
 /// (world_from_reference, reference_from_object), the reference the master (slave in master)
 /// or the master at its grasp (a displacement), whose pose `master_at_grasp` gives. `None` for
@@ -86,7 +96,7 @@ pub fn observed_relation(
     goal: &SubtaskGoal,
     scene: &[SceneObject],
     master_at_grasp: Option<&SceneObject>,
-) -> Result<Option<(Isometry3<f64>, Isometry3<f64>)>, ExecutorError> {
+) -> Result<Option<ObservedRelation>, ExecutorError> {
     let frame = |scene: &[SceneObject], name: &str| {
         skill_frame(scene, skill_id, skill, name)
             .map(|o| o.world_from_object)
@@ -141,7 +151,9 @@ pub fn goal_check(
     master_at_grasp: Option<&SceneObject>,
     params: &GoalCheckParams,
 ) -> Result<Option<GoalCheck>, ExecutorError> {
-    let Some(goal) = skill.goal.as_ref().filter(|_| params.enabled) else {
+    let Some(goal) = skill.goal.as_ref().filter(|g| {
+        params.enabled && (g.relation != GoalRelation::HeldDisplacement || params.held_displacement)
+    }) else {
         return Ok(None);
     };
     let Some((world_from_reference, relation)) =
@@ -213,6 +225,7 @@ mod tests {
     fn params() -> GoalCheckParams {
         GoalCheckParams {
             enabled: true,
+            held_displacement: true,
             tolerance: GoalTolerance {
                 floor_m: 0.008,
                 floor_rad: 0.1,
@@ -232,7 +245,10 @@ mod tests {
         .unwrap();
         let s = skill(goal);
         // The board turned a quarter about z and moved: the relation is in its frame.
-        let board = Isometry3::new(Vector3::new(0.4, 0.1, 0.0), Vector3::z() * 1.5707963);
+        let board = Isometry3::new(
+            Vector3::new(0.4, 0.1, 0.0),
+            Vector3::z() * std::f64::consts::FRAC_PI_2,
+        );
         let on_top = board * Isometry3::translation(0.003, 0.0, 0.001);
         let scene = [object("board", board), object("peg", on_top)];
         let c = goal_check("s", &s, &scene, None, &params())

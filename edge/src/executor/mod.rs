@@ -37,7 +37,7 @@ pub use feasibility::{
     Carried, Feasibility, FeasibilityParams, PLACE_MARGIN_M, feasibility, feasibility_carrying,
     rank,
 };
-pub use goal_check::{GoalCheck, GoalCheckParams, goal_check, observed_relation};
+pub use goal_check::{GoalCheck, GoalCheckParams, ObservedRelation, goal_check, observed_relation};
 pub use grasp_candidates::{GraspCandidate, GraspPad, grasp_candidates, padded_region};
 pub use high_level_plan::{HighLevelPlan, detections, high_level_plan};
 pub use open_loop_check::{CheckedPlan, OpenLoopCheckParams, checked_open_loop_plan};
