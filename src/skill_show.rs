@@ -302,36 +302,25 @@ pub fn goal_line(goal: Option<&SubtaskGoal>, c: &SkillContent) -> String {
         ("(x, y, z)", "in its frame")
     };
     let held = if g.holding { "held" } else { "let go" };
+    let at = format!(
+        "{what} = ({:.1}, {:.1}, {:.1}) ± ({:.1}, {:.1}, {:.1}) mm",
+        p[0], p[1], p[2], s[0], s[1], s[2]
+    );
+    let angle = format!(
+        "{:.1} ± {:.1}°, {held} ({} demos)",
+        g.angle_rad.to_degrees(),
+        g.angle_spread_rad.to_degrees(),
+        g.demos
+    );
     match g.relation {
         GoalRelation::Holding => format!("the fingers hold the {}", c.master.name),
         GoalRelation::SlaveInMaster => format!(
-            "the {} at {what} = ({:.1}, {:.1}, {:.1}) ± ({:.1}, {:.1}, {:.1}) mm from the {} \
-             {axes}, tilted {:.1} ± {:.1}°, {held} ({} demos)",
-            c.slave.name,
-            p[0],
-            p[1],
-            p[2],
-            s[0],
-            s[1],
-            s[2],
-            c.master.name,
-            g.angle_rad.to_degrees(),
-            g.angle_spread_rad.to_degrees(),
-            g.demos
+            "the {} at {at} from the {} {axes}, tilted {angle}",
+            c.slave.name, c.master.name
         ),
         GoalRelation::HeldDisplacement => format!(
-            "the {} moved by {what} = ({:.1}, {:.1}, {:.1}) ± ({:.1}, {:.1}, {:.1}) mm {axes} \
-             at its grasp, turned {:.1} ± {:.1}°, {held} ({} demos)",
-            c.master.name,
-            p[0],
-            p[1],
-            p[2],
-            s[0],
-            s[1],
-            s[2],
-            g.angle_rad.to_degrees(),
-            g.angle_spread_rad.to_degrees(),
-            g.demos
+            "the {} moved by {at} {axes} at its grasp, turned {angle}",
+            c.master.name
         ),
     }
 }
